@@ -1,0 +1,69 @@
+# Controller node parameters (ROS 2 params file). Values are the paper's (Zhang & Kayacan,
+# Sec. III) except where marked (ours). The offline tools (kideepc experiment/bench) read this
+# same file. Each entry: description, [ROS type], unit, allowed range.
+controller:
+  ros__parameters:
+    # kideepc (3a)-(3h), deepc (full-state Hankel) or nmpc (true model). [string] unit: -; one of kideepc|deepc|nmpc
+    method: kideepc
+    # rti: one Gauss-Newton QP per step; ipopt: full NLP solve. [string] unit: -; one of rti|ipopt
+    solver: rti
+    # CasADi conic plugin used by the rti solver. [string] unit: -; one of daqp|qpoases|osqp
+    qp_solver: daqp
+    # sliding: Hankel from the last T samples (Algorithm 1); fixed: offline data only. [string] unit: -; one of sliding|fixed
+    hankel_update: sliding
+    # controller period Ts. [double] unit: s; > 0.0, <= 1.0
+    sample_time: 0.05
+    # past window T_ini. [integer] unit: samples; >= 1, <= 50
+    t_ini: 5
+    # prediction horizon N. [integer] unit: samples; >= 1, <= 200
+    horizon: 30
+    # data window T (checked for persistency of excitation of order L + n). [integer] unit: samples; >= 2, <= 5000
+    data_length: 150
+    # diag(Q) on (p_x, p_y, theta). [double[]] unit: 1/m^2, 1/m^2, 1/rad^2; > 0.0
+    q_weights: [50.0, 50.0, 10.0]
+    # diag(R) on (u_v, u_omega). [double[]] unit: -; > 0.0
+    r_weights: [1.0, 1.0]
+    # regularisation of alpha. [double] unit: -; > 0.0
+    lambda_alpha: 1.0e-6
+    # penalty of the slack sigma. [double] unit: -; > 0.0
+    lambda_sigma: 1.0e+6
+    # lower input bound (u_v, u_omega). [double[]] unit: -
+    u_min: [-1.0, -1.0]
+    # upper input bound (u_v, u_omega). [double[]] unit: -
+    u_max: [1.0, 1.0]
+    # lower bound on (v, omega). [double[]] unit: m/s, rad/s
+    x_dyn_min: [0.0, -1.0]
+    # upper bound on (v, omega). [double[]] unit: m/s, rad/s
+    x_dyn_max: [1.0, 1.0]
+    # mean of the multi-sine input (u_v, u_omega) during collection (ours: keeps v >= 0). [double[]] unit: -
+    excitation_offset: [0.45, 0.0]
+    # peak deviation of the multi-sine from its offset (ours). [double[]] unit: -; > 0.0
+    excitation_amplitude: [0.35, 0.8]
+    # seed of the multi-sine phases. [integer] unit: -; >= 0
+    excitation_seed: 1
+    # built-in reference (a nav_msgs/Path on ~/reference overrides it in the node). [string] unit: -; one of figure_eight|circle
+    reference: figure_eight
+    # figure-eight half-width and half-height (lobe radius) / circle radius (first value) (ours). [double[]] unit: m; > 0.0
+    reference_size: [2.0, 1.0]
+    # time for one loop of the reference (ours). [double] unit: s; > 0.0
+    reference_period: 60.0
+    # robot: the reference starts at the pose the collection phase ends in; origin: as defined. [string] unit: -; one of robot|origin
+    reference_anchor: robot
+    # tau_v of the NMPC model (nmpc only: assumed known). [double] unit: s; > 0.0
+    model_tau_v: 0.3
+    # tau_omega of the NMPC model (nmpc only). [double] unit: s; > 0.0
+    model_tau_omega: 0.2
+    # IPOPT iteration cap. [integer] unit: -; >= 1, <= 10000
+    max_iterations: 100
+    # solver time cap per step (IPOPT wall time; keeps a tick inside its period). [double] unit: s; > 0.0
+    max_solve_time: 0.04
+    # Gauss-Newton QPs per step (rti); 1 is real-time iteration. [integer] unit: -; >= 1, <= 20
+    gn_iterations: 1
+    # Gauss-Newton QPs at the first tracking step (no previous plan to linearise about). [integer] unit: -; >= 1, <= 100
+    warmup_iterations: 10
+    # failed solves in a row served from the shifted previous plan before commanding zero. [integer] unit: -; >= 0, <= 1000
+    max_consecutive_failures: 5
+    # odometry older than this stops the robot. [double] unit: s; > 0.0
+    odom_timeout: 0.25
+    # wall: 20 Hz wall timer; sim: ROS time from /clock (set use_sim_time too). [string] unit: -; one of wall|sim
+    clock_mode: wall

@@ -1,0 +1,27 @@
+# Simulated UGV parameters (ROS 2 params file): the paper's plant, Sec. III.
+ugv_sim:
+  ros__parameters:
+    # Euler step Ts of the plant. [double] unit: s; > 0.0, <= 1.0
+    sample_time: 0.05
+    # linear-velocity lag. [double] unit: s; > 0.0
+    tau_v: 0.3
+    # angular-velocity lag. [double] unit: s; > 0.0
+    tau_omega: 0.2
+    # start (p_x, p_y, theta). [double[]] unit: m, m, rad
+    initial_pose: [0.0, 0.0, 0.0]
+    # commands are clipped to [u_min, u_max]. [double[]] unit: -
+    u_min: [-1.0, -1.0]
+    # upper clip of (u_v, u_omega). [double[]] unit: -
+    u_max: [1.0, 1.0]
+    # odometry pose noise std. [double[]] unit: m, m, rad; >= 0.0
+    pose_noise_std: [0.0, 0.0, 0.0]
+    # odometry twist noise std. [double[]] unit: m/s, rad/s; >= 0.0
+    twist_noise_std: [0.0, 0.0]
+    # seed of the measurement noise. [integer] unit: -; >= 0
+    noise_seed: 0
+    # a command older than this is no longer applied (as ros2_control's diff drive). [double] unit: s; > 0.0
+    cmd_timeout: 0.5
+    # wall: step at 1/Ts in real time; sim: publish /clock and step when the command for the step has arrived. [string] unit: -; one of wall|sim
+    clock_mode: wall
+    # sim clock: wall time to wait for the command before stepping anyway. [double] unit: s; > 0.0
+    step_timeout: 1.0

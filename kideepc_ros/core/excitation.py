@@ -1,0 +1,58 @@
+"""Multi-sine excitation for the offline data collection (Algorithm 1, offline step).
+
+Each input channel is a sum of harmonics of ``1 / (T Ts)`` with random phases; the channels
+share the band below Nyquist by interleaving (u_v gets harmonics 1, 3, 5, ..., u_omega
+2, 4, 6, ...) so that their Hankel rows are independent. A channel with s harmonics has Hankel
+rank up to 2 s, so s >= K / 2 makes it persistently exciting of order K = L + n in exact
+arithmetic; harmonics bunched at low frequencies make that Hankel numerically rank deficient
+(a Vandermonde matrix of clustered nodes), which is why the whole band is used.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .data import pe_rank
+
+
+def multisine(samples: int, offset: np.ndarray, amplitude: np.ndarray, order: int,
+              seed: int = 0) -> np.ndarray:
+    """Multi-sine input sequence for the collection phase.
+
+    Args:
+        samples: number of steps T.
+        offset: mean of each channel, shape (m,).
+        amplitude: peak deviation of each channel from its offset, shape (m,); the signal
+            stays within ``offset +- amplitude``.
+        order: persistency-of-excitation order K it is designed for (L + n).
+        seed: seed of the random phases.
+
+    Returns:
+        Inputs, shape (samples, m).
+    """
+    offset = np.asarray(offset, dtype=float)
+    amplitude = np.asarray(amplitude, dtype=float)
+    channels = offset.size
+    highest = (samples - 1) // 2
+    if highest // channels < math.ceil(order / 2):
+        raise ValueError(f"{samples} samples cannot hold {channels} x {math.ceil(order / 2)} "
+                         f"harmonics below Nyquist (PE order {order})")
+    rng = np.random.default_rng(seed)
+    k = np.arange(samples)
+    signal = np.empty((samples, channels))
+    for c in range(channels):
+        harmonics = np.arange(c + 1, highest + 1, channels)
+        phases = rng.uniform(0.0, 2.0 * np.pi, harmonics.size)
+        wave = np.sin(2.0 * np.pi * np.outer(k, harmonics) / samples + phases).sum(axis=1)
+        signal[:, c] = offset[c] + amplitude[c] * wave / np.max(np.abs(wave))
+    return signal
+
+
+def excitation_report(inputs: np.ndarray, order: int) -> dict[str, int | bool]:
+    """PE check of ``inputs`` (T, m) for order K: rank of H_K(u) against m K."""
+    rank = pe_rank(inputs, order)
+    required = order * inputs.shape[1]
+    return {"order": order, "rank": rank, "required": required,
+            "persistently_exciting": rank >= required}

@@ -1,0 +1,49 @@
+"""ament_python package kideepc_ros (colcon build, pip install . and pip install -e .)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "kideepc_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    ],
+    python_requires=">=3.10",
+    install_requires=[
+        "ros-jazzy-rclpy",
+        "ros-jazzy-common-interfaces",
+        "ros-jazzy-rmw-fastrtps-cpp",
+        "casadi>=3.6",
+        "numpy",
+        "pyyaml",
+        "mcap",
+        "mcap-ros2-support",
+        "rosbags>=0.10",
+        "matplotlib",
+        "tqdm",
+    ],
+    extras_require={"test": ["pytest", "ruff", "colcon-common-extensions", "colcon-ros",
+                             "ros-jazzy-ament-package"]},
+    zip_safe=True,
+    maintainer="kideepc_ros maintainers",
+    maintainer_email="maintainers@users.noreply.github.com",
+    description="KiDeePC (kinematics-informed DeePC) controller, UGV simulator and tools "
+                "for ROS 2 Jazzy",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "controller = kideepc_ros.nodes.controller:main",
+            "ugv_sim = kideepc_ros.nodes.ugv_sim:main",
+            "recorder = kideepc_ros.nodes.recorder:main",
+            "replay = kideepc_ros.nodes.replay:main",
+            "kideepc = kideepc_ros.cli:main",
+        ],
+    },
+)
