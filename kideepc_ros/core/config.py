@@ -186,7 +186,7 @@ def _check_field(f: dataclasses.Field, value: Any) -> Any:
 
 def _check_pair(settings: Any, low: str, high: str) -> None:
     lows, highs = getattr(settings, low), getattr(settings, high)
-    for i, (a, b) in enumerate(zip(lows, highs)):
+    for i, (a, b) in enumerate(zip(lows, highs, strict=True)):
         if a > b:
             raise ConfigError(f"parameter '{low}'[{i}] = {a} must be <= '{high}'[{i}] = {b}")
 
