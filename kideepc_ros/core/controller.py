@@ -23,7 +23,7 @@ from .excitation import multisine
 from .model import N_INPUT, N_KIN, N_STATE
 from .problems import StepData, build_problem
 from .reference import TimedPath, builtin_reference
-from .solvers import build_solver
+from .solvers import BufferedFunction, build_solver
 
 COLLECTING, TRACKING, RESYNC = "collecting", "tracking", "resync"
 
@@ -84,6 +84,7 @@ class RecedingHorizonController:
         self.problem = build_problem(settings)
         self.solver = build_solver(self.problem, settings.solver, settings.qp_solver,
                                    settings.max_iterations, settings.max_solve_time)
+        self._plan_function = BufferedFunction(self.problem.plan.expand())
         self.build_time = time.perf_counter() - start
         """Wall time to build the problem and solver (s), paid once."""
         order = settings.window + (5 if settings.method == "deepc" else 2)
@@ -197,24 +198,23 @@ class RecedingHorizonController:
         reference_window = self._reference_at(np.arange(1, horizon + 1))
         data = StepData(window.inputs, window.states, self.recent.inputs,
                         np.vstack([self.recent.states, state]), reference_window)
-        p = self.problem.parameters(data)
         iterations = settings.gn_iterations if self._solved_once else settings.warmup_iterations
-        solution = self.solver.solve(self._w, p, iterations)
+        solution = self.solver.solve(self._w, data, iterations)
+        p = solution.parameters
         self.solves += 1
         result = StepResult(np.zeros(N_INPUT), TRACKING, solved=True, status=solution.status,
                             iterations=solution.iterations, solve_time=solution.solve_time,
                             reference_pose=self._reference_at(0),
                             reference_window=reference_window, tracking_step=self.tracking_step)
         if solution.success:
-            u_plan, _, poses, slack = self.problem.plan(solution.w, p)
-            u_plan = np.asarray(u_plan)
+            u_plan, poses, slack = self._evaluate_plan(solution.w, p)
             self._plan, self._plan_age = u_plan, 0
             self._w = solution.w
             self._solved_once = True
             self.consecutive_failures = 0
             result.u = u_plan[:, 0].copy()
-            result.predicted_poses = np.asarray(poses).T
-            result.slack_norm = float(slack)
+            result.predicted_poses = poses
+            result.slack_norm = slack
         else:
             self.failures += 1
             self.consecutive_failures += 1
@@ -224,6 +224,18 @@ class RecedingHorizonController:
         if self.problem.shift_decision:
             self._w = shift_plan(self._w, N_INPUT)
         return result
+
+    def _evaluate_plan(self, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                     float]:
+        """Planned inputs (2, N), poses (N + 1, 3) and slack norm at the solution."""
+        plan = self._plan_function
+        plan.inputs[0][:] = w
+        plan.inputs[1][:] = p
+        plan()
+        horizon = self.settings.horizon
+        u_plan = plan.outputs[0].reshape(horizon, N_INPUT).T.copy()
+        poses = plan.outputs[2].reshape(horizon + 1, N_KIN).copy()
+        return u_plan, poses, float(plan.outputs[3][0])
 
     def _fallback_command(self) -> np.ndarray:
         """The shifted previous plan, then zero after too many failures or past its end."""

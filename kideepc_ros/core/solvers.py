@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .problems import Problem
+from .problems import Problem, StepData
 
 
 @dataclass
@@ -31,6 +31,7 @@ class SolveResult:
         status: solver's own return status text.
         iterations: solver iterations (RTI: the number of QPs).
         solve_time: wall time of the solver call(s) only (s).
+        parameters: the problem's parameter vector ``p`` of this step (for the plan).
     """
 
     w: np.ndarray
@@ -38,18 +39,60 @@ class SolveResult:
     status: str
     iterations: int
     solve_time: float
+    parameters: np.ndarray
 
 
 _QP_OPTIONS = {
     "daqp": {},
-    "qpoases": {"printLevel": "none", "sparse": False, "error_on_fail": False},
+    "qpoases": {"printLevel": "none", "sparse": False},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7,
                       "max_iter": 20000, "polish": True}},
 }
 
 
+class BufferedFunction:
+    """A CasADi Function evaluated in place on numpy arrays.
+
+    CasADi's ordinary call converts every numpy argument to a DM and back, which costs more
+    than the evaluation itself here (about 1.4 ms for one 116 x 116 matrix, measured).
+    ``Function.buffer()`` binds caller-owned contiguous arrays once; this wrapper owns
+    those arrays. Values are the nonzeros in column-major order, as CasADi stores them.
+
+    Args:
+        function: the Function; its outputs should be dense.
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+        self.inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self.outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        self._buffer, self._evaluate = function.buffer()
+        for i, array in enumerate(self.inputs):
+            self._buffer.set_arg(i, memoryview(array))
+        for i, array in enumerate(self.outputs):
+            self._buffer.set_res(i, memoryview(array))
+
+    def bind_input(self, index: int, array: np.ndarray) -> None:
+        """Read input ``index`` from ``array`` (1-D, contiguous, kept alive by the caller)."""
+        self.inputs[index] = array
+        self._buffer.set_arg(index, memoryview(array))
+
+    def __call__(self) -> int:
+        """Evaluate on the bound arrays; returns CasADi's return code (0 on success)."""
+        self._evaluate()
+        return int(self._buffer.ret())
+
+    def stats(self) -> dict:
+        """Statistics of the last evaluation (e.g. a solver's return status)."""
+        return dict(self._buffer.stats())
+
+
 class RtiSolver:
     """Gauss-Newton SQP with ``iterations`` QPs per call (1 = real-time iteration).
+
+    Each QP is ``min 1/2 d' J'J d + (J'r)' d`` s.t. the constraints linearised at ``w``, with
+    ``d`` the step. The residual Jacobian is evaluated by an SX-expanded Function and the
+    constraint Jacobian is handed to the QP solver without a copy.
 
     Args:
         problem: the built problem.
@@ -60,37 +103,54 @@ class RtiSolver:
         self.problem = problem
         w, p = problem.w, problem.p
         r, g = problem.residual, problem.constraints
-        self._linearise = ca.Function("linearise", [w, p],
-                                      [r, ca.jacobian(r, w), g, ca.jacobian(g, w)])
-        n_w, n_g = problem.n_w, int(g.numel())
-        qp_structure = {"h": ca.Sparsity.dense(n_w, n_w), "a": ca.Sparsity.dense(n_g, n_w)}
+        self.n_w, self.n_r, self.n_g = problem.n_w, int(r.numel()), int(g.numel())
+        linearise = ca.Function("linearise", [w, p], [r, ca.densify(ca.jacobian(r, w)), g,
+                                                       ca.densify(ca.jacobian(g, w))])
+        self._linearise = BufferedFunction(linearise.expand())
+        qp_structure = {"h": ca.Sparsity.dense(self.n_w, self.n_w),
+                        "a": ca.Sparsity.dense(self.n_g, self.n_w)}
         options = {"error_on_fail": False, **_QP_OPTIONS[qp_solver]}
-        self._qp = ca.conic("qp", qp_solver, qp_structure, options)
+        self._qp_function = ca.conic("qp", qp_solver, qp_structure, options)
+        self._qp = BufferedFunction(self._qp_function)
+        names = self._qp_function.name_in()
+        self._qp_in = {name: names.index(name) for name in names}
+        self._qp_x = self._qp_function.name_out().index("x")
+        # The constraint Jacobian (column-major nonzeros) is exactly the QP's "a" input.
+        self._qp.bind_input(self._qp_in["a"], self._linearise.outputs[3])
         self.name = f"rti/{qp_solver}"
 
-    def solve(self, w0: np.ndarray, p: np.ndarray, iterations: int = 1) -> SolveResult:
-        """Take ``iterations`` Gauss-Newton steps from ``w0`` with parameters ``p``."""
+    def solve(self, w0: np.ndarray, data: StepData, iterations: int = 1) -> SolveResult:
+        """Take ``iterations`` Gauss-Newton steps from ``w0`` on this step's ``data``."""
         problem = self.problem
+        p = problem.parameters(data)
+        lin, qp = self._linearise, self._qp
         w = np.array(w0, dtype=float)
+        lin.inputs[1][:] = p
         elapsed = 0.0
         success, status = True, "no QP"
         for _ in range(iterations):
             start = time.perf_counter()
-            r, jr, g, jg = (np.asarray(m) for m in self._linearise(w, p))
-            r, g = r.ravel(), g.ravel()
-            hessian = jr.T @ jr
-            gradient = jr.T @ r
-            solution = self._qp(h=hessian, g=gradient, a=jg, lba=problem.lbg - g,
-                                uba=problem.ubg - g, lbx=problem.lbw - w, ubx=problem.ubw - w)
-            stats = self._qp.stats()
+            lin.inputs[0][:] = w
+            lin()
+            r, jr_cols, g = lin.outputs[0], lin.outputs[1], lin.outputs[2]
+            jacobian_t = jr_cols.reshape(self.n_w, self.n_r)  # J' (column-major J)
+            qp.inputs[self._qp_in["h"]][:] = (jacobian_t @ jacobian_t.T).ravel()
+            qp.inputs[self._qp_in["g"]][:] = jacobian_t @ r
+            qp.inputs[self._qp_in["lba"]][:] = problem.lbg - g
+            qp.inputs[self._qp_in["uba"]][:] = problem.ubg - g
+            qp.inputs[self._qp_in["lbx"]][:] = problem.lbw - w
+            qp.inputs[self._qp_in["ubx"]][:] = problem.ubw - w
+            code = qp()
+            stats = qp.stats()
             elapsed += time.perf_counter() - start
-            status = str(stats.get("return_status", ""))
-            step = np.asarray(solution["x"]).ravel()
-            success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(step)))
+            step = qp.outputs[self._qp_x]
+            status = str(stats.get("return_status", code))
+            success = (code == 0 and bool(stats.get("success", False))
+                       and bool(np.all(np.isfinite(step))))
             if not success:
                 break
             w = w + step
-        return SolveResult(w, success, status, iterations, elapsed)
+        return SolveResult(w, success, status, iterations, elapsed, p)
 
 
 class IpoptSolver:
@@ -107,7 +167,13 @@ class IpoptSolver:
         self.problem = problem
         r = problem.residual
         nlp = {"x": problem.w, "p": problem.p, "f": ca.dot(r, r), "g": problem.constraints}
+        self._bounds = {"lbg": problem.lbg, "ubg": problem.ubg, "lbx": problem.lbw,
+                        "ubx": problem.ubw}
+        # Measured alternatives that were slower here (KiDeePC, paper sizes): MX without
+        # expansion, alpha' G alpha with a numpy Gram matrix, lifting z = H_z alpha, a
+        # Gauss-Newton hess_lag, and L-BFGS (which failed to converge).
         options = {
+            "expand": True,
             "print_time": False,
             "error_on_fail": False,
             "ipopt": {"print_level": 0, "sb": "yes", "max_iter": max_iterations,
@@ -119,11 +185,11 @@ class IpoptSolver:
         self._lam_g: np.ndarray | None = None
         self.name = "ipopt"
 
-    def solve(self, w0: np.ndarray, p: np.ndarray, iterations: int = 1) -> SolveResult:
+    def solve(self, w0: np.ndarray, data: StepData, iterations: int = 1) -> SolveResult:
         """Solve to convergence from ``w0`` (``iterations`` is ignored)."""
         problem = self.problem
-        kwargs = {"x0": w0, "p": p, "lbg": problem.lbg, "ubg": problem.ubg,
-                  "lbx": problem.lbw, "ubx": problem.ubw}
+        p = problem.parameters(data)
+        kwargs = {"x0": w0, "p": p, **self._bounds}
         if self._lam_g is not None:
             kwargs["lam_g0"] = self._lam_g
         start = time.perf_counter()
@@ -135,7 +201,7 @@ class IpoptSolver:
         if success:
             self._lam_g = np.asarray(solution["lam_g"]).ravel()
         return SolveResult(w, success, str(stats.get("return_status", "")),
-                           int(stats.get("iter_count", 0)), elapsed)
+                           int(stats.get("iter_count", 0)), elapsed, p)
 
 
 def build_solver(problem: Problem, solver: str, qp_solver: str = "daqp",
