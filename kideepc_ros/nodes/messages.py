@@ -1,0 +1,108 @@
+"""Conversions between ROS messages and the numpy arrays of :mod:`kideepc_ros.core`.
+
+States are ``[p_x, p_y, theta, v, omega]`` (m, m, rad, m/s, rad/s), commands ``[u_v, u_omega]``,
+poses ``[p_x, p_y, theta]``. Times are seconds (float) or nanoseconds (int) of ROS time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import PoseStamped, Quaternion, Twist
+from nav_msgs.msg import Odometry, Path
+
+ODOM_FRAME = "odom"
+BASE_FRAME = "base_link"
+
+
+def time_msg(nanoseconds: int) -> TimeMsg:
+    """``builtin_interfaces/Time`` of a ROS time in nanoseconds."""
+    sec, nanosec = divmod(int(nanoseconds), 1_000_000_000)
+    return TimeMsg(sec=sec, nanosec=nanosec)
+
+
+def stamp_seconds(stamp: TimeMsg) -> float:
+    """Seconds of a ``builtin_interfaces/Time``."""
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def yaw_quaternion(yaw: float) -> Quaternion:
+    """Rotation about z by ``yaw`` (rad) as a unit quaternion."""
+    return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+
+
+def quaternion_yaw(q: Quaternion) -> float:
+    """Yaw (rad, in (-pi, pi]) of a quaternion (ZYX convention); NaN stays NaN."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def odometry(state: np.ndarray, stamp_ns: int, pose_std: np.ndarray | None = None,
+             twist_std: np.ndarray | None = None) -> Odometry:
+    """``nav_msgs/Odometry`` of a state (5,) in frame ``odom``, child ``base_link``.
+
+    The covariances carry the measurement-noise variances (x, y, yaw; v, omega) when given.
+    """
+    msg = Odometry()
+    msg.header.stamp = time_msg(stamp_ns)
+    msg.header.frame_id = ODOM_FRAME
+    msg.child_frame_id = BASE_FRAME
+    x, y, theta, v, omega = (float(value) for value in state)
+    msg.pose.pose.position.x = x
+    msg.pose.pose.position.y = y
+    msg.pose.pose.orientation = yaw_quaternion(theta)
+    msg.twist.twist.linear.x = v
+    msg.twist.twist.angular.z = omega
+    if pose_std is not None:
+        covariance = np.zeros(36)
+        covariance[[0, 7, 35]] = np.square(pose_std)
+        msg.pose.covariance = covariance.tolist()
+    if twist_std is not None:
+        covariance = np.zeros(36)
+        covariance[[0, 35]] = np.square(twist_std)
+        msg.twist.covariance = covariance.tolist()
+    return msg
+
+
+def odometry_state(msg: Odometry) -> np.ndarray:
+    """``[p_x, p_y, yaw, v, omega]`` (5,) of an odometry message (yaw wrapped)."""
+    pose, twist = msg.pose.pose, msg.twist.twist
+    return np.array([pose.position.x, pose.position.y, quaternion_yaw(pose.orientation),
+                     twist.linear.x, twist.angular.z], dtype=float)
+
+
+def twist(u: np.ndarray) -> Twist:
+    """``geometry_msgs/Twist`` of a command ``[u_v, u_omega]``."""
+    msg = Twist()
+    msg.linear.x = float(u[0])
+    msg.angular.z = float(u[1])
+    return msg
+
+
+def twist_command(msg: Twist) -> np.ndarray:
+    """``[u_v, u_omega]`` of a Twist (``linear.x``, ``angular.z``)."""
+    return np.array([msg.linear.x, msg.angular.z], dtype=float)
+
+
+def path(poses: np.ndarray, stamp_ns: int, step_ns: int) -> Path:
+    """``nav_msgs/Path`` in frame ``odom`` of poses (n, 3); pose k stamped ``stamp + k step``."""
+    msg = Path()
+    msg.header.stamp = time_msg(stamp_ns)
+    msg.header.frame_id = ODOM_FRAME
+    for k, (x, y, theta) in enumerate(np.asarray(poses, dtype=float)):
+        pose = PoseStamped()
+        pose.header.stamp = time_msg(stamp_ns + k * step_ns)
+        pose.header.frame_id = ODOM_FRAME
+        pose.pose.position.x = float(x)
+        pose.pose.position.y = float(y)
+        pose.pose.orientation = yaw_quaternion(float(theta))
+        msg.poses.append(pose)
+    return msg
+
+
+def path_waypoints(msg: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Times (s, relative to the first pose) (n,) and positions (n, 2) of a Path's poses."""
+    stamps = np.array([stamp_seconds(p.header.stamp) for p in msg.poses], dtype=float)
+    xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses], dtype=float)
+    return stamps - (stamps[0] if stamps.size else 0.0), xy.reshape(-1, 2)
