@@ -1,0 +1,224 @@
+"""Fixtures for the node tests: an isolated ROS domain per test, child nodes, a probe node.
+
+No launch_testing: nodes run as subprocesses (``python -m kideepc_ros.nodes.<name>``) in
+their own process groups, in a domain leased for the test (:mod:`kideepc_ros.domain`) with
+discovery on localhost only. The test process joins the domain with its own rclpy context
+and probe node, waits for publisher/subscriber matching instead of sleeping, and at the end
+ends every child, shuts its context down and cleans Fast DDS shared memory.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import subprocess
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
+
+from kideepc_ros import processes
+from kideepc_ros.core import metrics
+from kideepc_ros.core.config import load_controller_settings, load_sim_settings
+from kideepc_ros.core.controller import RecedingHorizonController
+from kideepc_ros.core.plant import SimulatedUGV
+from kideepc_ros.domain import lease_domain
+from kideepc_ros.tick_record import STATUS_NAME, TickRecord
+
+MATCH_TIMEOUT = 10.0
+"""Wall seconds to wait for publisher/subscriber matching."""
+_seeds = itertools.count()
+
+
+class RosSession:
+    """One test's ROS domain: child nodes, a probe node in this process, and clean-up.
+
+    Args:
+        domain_id: the leased domain.
+        log_dir: where the children's logs go (``<name>.log``).
+    """
+
+    def __init__(self, domain_id: int, log_dir: Path) -> None:
+        self.domain_id = domain_id
+        self.log_dir = log_dir
+        self.env = processes.isolated_env(domain_id)
+        self.children: dict[str, subprocess.Popen] = {}
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node("probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    # ---------------------------------------------------------------------- children
+    def start(self, name: str, *params: str, ros_args: tuple[str, ...] = ()) -> subprocess.Popen:
+        """Start node ``name`` with ``-p`` overrides ``params`` (``"key:=value"``)."""
+        args = list(ros_args)
+        for param in params:
+            args += ["-p", param]
+        process = processes.start(processes.node_command(name, args), self.env,
+                                  self.log_dir / f"{name}.log")
+        self.children[name] = process
+        return process
+
+    def stop(self, name: str) -> int | None:
+        """SIGINT (then harder) node ``name`` and its group; its exit code."""
+        return processes.stop(self.children[name])
+
+    def log(self, name: str) -> str:
+        """The output of child ``name`` so far."""
+        path = self.log_dir / f"{name}.log"
+        return path.read_text(errors="replace") if path.exists() else ""
+
+    def logs(self) -> str:
+        """All children's output, for assertion messages."""
+        return "\n".join(f"--- {name} ---\n{self.log(name)}" for name in self.children)
+
+    def check_alive(self) -> None:
+        """Fail with the logs if a child has exited."""
+        for name, process in self.children.items():
+            if process.poll() is not None:
+                pytest.fail(f"{name} exited with {process.returncode}\n{self.logs()}")
+
+    # ------------------------------------------------------------------------- probe
+    def spin_until(self, predicate: Callable[[], bool], timeout: float,
+                   alive: tuple[str, ...] = ()) -> bool:
+        """Spin the probe until ``predicate()`` or ``timeout`` wall seconds; the outcome.
+
+        Children named in ``alive`` must keep running (checked while waiting).
+        """
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+            for name in alive:
+                if self.children[name].poll() is not None:
+                    pytest.fail(f"{name} exited with {self.children[name].returncode}\n"
+                                f"{self.logs()}")
+        return predicate()
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin the probe for ``seconds`` wall seconds (only where time itself is tested)."""
+        self.spin_until(lambda: False, seconds)
+
+    def collect(self, msg_type: Any, topic: str, depth: int = 1000) -> list[Any]:
+        """Subscribe ``topic``; the returned list fills with the messages as they arrive."""
+        received: list[Any] = []
+        self.node.create_subscription(msg_type, topic, received.append, QoSProfile(depth=depth))
+        return received
+
+    def collect_records(self, depth: int = 2000) -> list[tuple[bytes, TickRecord]]:
+        """Subscribe ``/diagnostics``; the list fills with (level, TickRecord) per tick."""
+        records: list[tuple[bytes, TickRecord]] = []
+
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            for status in msg.status:
+                if status.name == STATUS_NAME:
+                    values = [(kv.key, kv.value) for kv in status.values]
+                    records.append((status.level, TickRecord.from_values(values)))
+
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics,
+                                      QoSProfile(depth=depth))
+        return records
+
+    def wait_matched(self, endpoint: Any, count: int = 1, timeout: float = MATCH_TIMEOUT,
+                     alive: tuple[str, ...] = ()) -> None:
+        """Wait until a probe publisher/subscription has ``count`` matched peers."""
+        counter = (endpoint.get_subscription_count if hasattr(endpoint, "get_subscription_count")
+                   else endpoint.get_publisher_count)
+        if not self.spin_until(lambda: counter() >= count, timeout, alive):
+            pytest.fail(f"{endpoint.topic_name}: not matched within {timeout} s\n{self.logs()}")
+
+    def close(self) -> None:
+        """End every child (process groups), the probe and the context; clean shared memory."""
+        for process in self.children.values():
+            processes.stop(process)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        processes.clean_shared_memory()
+
+
+@contextmanager
+def ros_session(log_dir: Path) -> Iterator[RosSession]:
+    """A :class:`RosSession` in a freshly leased domain, torn down on exit."""
+    lease = lease_domain(os.getpid() + 17 * next(_seeds))
+    saved = {key: os.environ.get(key) for key in ("ROS_DOMAIN_ID",
+                                                  "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    os.environ["ROS_DOMAIN_ID"] = str(lease.domain_id)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    session = None
+    try:
+        session = RosSession(lease.domain_id, log_dir)
+        yield session
+    finally:
+        if session is not None:
+            session.close()
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        lease.release()
+
+
+@pytest.fixture
+def ros(tmp_path: Path) -> Iterator[RosSession]:
+    """A ROS session for one test."""
+    with ros_session(tmp_path) as session:
+        yield session
+
+
+def run_node_briefly(name: str, *params: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    """Run a node that is expected to exit by itself (e.g. on a bad parameter)."""
+    with lease_domain(os.getpid() + 17 * next(_seeds)) as lease:
+        args: list[str] = []
+        for param in params:
+            args += ["-p", param]
+        return subprocess.run(processes.node_command(name, args),
+                              env=processes.isolated_env(lease.domain_id), capture_output=True,
+                              text=True, timeout=timeout, check=False)
+
+
+def tracking_summary(records: list[TickRecord], method: str, steps: int) -> dict[str, Any]:
+    """core.metrics summary of the first ``steps`` tracking ticks of diagnostics records."""
+    ticks = [r for r in records if r.phase == "tracking" and r.tracking_step < steps]
+    positions = np.array([[r.x, r.y] for r in ticks]).reshape(-1, 2)
+    reference = np.array([[r.ref_x, r.ref_y] for r in ticks]).reshape(-1, 2)
+    inputs = np.array([[r.u_v, r.u_omega] for r in ticks]).reshape(-1, 2)
+    failures = np.array([r.solved and not r.success for r in ticks])
+    solve = np.array([r.solve_ms * 1e-3 for r in ticks])
+    return metrics.summarize(method, positions, reference, inputs, failures, solve)
+
+
+def offline_closed_loop(steps: int, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The core controller and plant in a loop, no ROS: metrics of the first ``steps`` tracking
+    steps (run in a spawned process next to the ROS run)."""
+    settings = load_controller_settings(overrides=overrides)
+    plant = SimulatedUGV(load_sim_settings())
+    controller = RecedingHorizonController(settings)
+    positions, reference, inputs, failures, solve = [], [], [], [], []
+    while len(positions) < steps:
+        state = plant.measure()
+        result = controller.step(state)
+        if result.phase == "tracking":
+            positions.append(state[:2])
+            reference.append(result.reference_pose[:2])
+            inputs.append(result.u)
+            failures.append(not result.success)
+            solve.append(result.solve_time)
+        plant.step(result.u)
+    return metrics.summarize(settings.method, np.array(positions), np.array(reference),
+                             np.array(inputs), np.array(failures), np.array(solve))

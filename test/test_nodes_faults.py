@@ -1,0 +1,141 @@
+"""Faults: NaN odometry, odometry stopping, a killed controller, bad parameters, SIGTERM."""
+
+from __future__ import annotations
+
+import math
+import signal
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
+
+from kideepc_ros.core.config import load_controller_settings
+from kideepc_ros.nodes import messages
+
+SETTINGS = load_controller_settings()
+ODOM_TIMEOUT_MS = 1e3 * SETTINGS.odom_timeout
+
+
+def _is_zero(msg: Twist) -> bool:
+    return msg.linear.x == 0.0 and msg.angular.z == 0.0
+
+
+def test_nan_odometry_stops_then_resumes(ros: RosSession) -> None:  # noqa: F811
+    """A test publisher feeds the controller (wall clock); a burst of NaN odometry."""
+    records = ros.collect_records()
+    commands = ros.collect(Twist, "cmd_vel")
+    odom_pub = ros.node.create_publisher(Odometry, "odom", 10)
+    state = {"nan": False}
+
+    def publish_odom() -> None:
+        value = np.full(5, np.nan) if state["nan"] else np.zeros(5)
+        odom_pub.publish(messages.odometry(value, ros.node.get_clock().now().nanoseconds))
+
+    ros.node.create_timer(SETTINGS.sample_time, publish_odom)
+    ros.start("controller")
+    ros.wait_matched(odom_pub, alive=("controller",))
+
+    def phase_count(phase: str) -> int:
+        return sum(r.phase == phase for _, r in records)
+
+    assert ros.spin_until(lambda: phase_count("collecting") >= 10, 60.0, ("controller",))
+    state["nan"] = True
+    assert ros.spin_until(lambda: phase_count("stopped") >= 10, 60.0, ("controller",))
+    assert _is_zero(commands[-1]), "the command while the odometry is NaN"
+    resumed_from = len(records)
+    state["nan"] = False
+    assert ros.spin_until(
+        lambda: sum(r.phase == "collecting" for _, r in records[resumed_from:]) >= 10,
+        60.0, ("controller",))
+    assert ros.children["controller"].poll() is None
+
+    stopped = [(level, r) for level, r in records if r.phase == "stopped"
+               and not math.isnan(r.odom_stamp)]
+    assert stopped
+    for level, record in stopped:
+        assert level == DiagnosticStatus.WARN
+        assert record.u_v == 0.0 and record.u_omega == 0.0
+        assert math.isnan(record.x)
+    assert stopped[-1][1].stale_odom >= 10
+    # No NaN sample entered the buffers: collection went on where it stopped.
+    resumed = [r for _, r in records[resumed_from:] if r.phase == "collecting"]
+    assert all(math.isfinite(r.x) for r in resumed)
+    assert any(r.u_v != 0.0 for r in resumed), "the excitation resumed"
+    assert resumed[-1].stale_odom == stopped[-1][1].stale_odom, "no new stopped ticks"
+    for msg in commands:
+        assert math.isfinite(msg.linear.x) and math.isfinite(msg.angular.z)
+    assert ros.stop("controller") == 0
+    assert "Traceback" not in ros.log("controller")
+
+
+def test_odometry_stopping_gives_zero_within_timeout(ros: RosSession) -> None:  # noqa: F811
+    """Wall clock: the sim stops; no command is computed from odometry older than
+    odom_timeout, and the controller commands zero."""
+    records = ros.collect_records()
+    commands = ros.collect(Twist, "cmd_vel")
+    ros.start("ugv_sim")
+    ros.start("controller")
+    both = ("ugv_sim", "controller")
+    assert ros.spin_until(lambda: sum(r.phase == "collecting" for _, r in records) >= 20,
+                          60.0, both)
+    assert ros.stop("ugv_sim") == 0
+    stopped_from = len(records)
+    assert ros.spin_until(
+        lambda: sum(r.phase == "stopped" for _, r in records[stopped_from:]) >= 5, 30.0,
+        ("controller",))
+    ticks = [r for _, r in records]
+    for record in ticks:
+        if record.odom_age_ms > ODOM_TIMEOUT_MS:
+            assert record.phase == "stopped" and record.u_v == record.u_omega == 0.0
+        elif not math.isnan(record.odom_age_ms):
+            assert record.phase != "stopped"
+    assert ticks[-1].phase == "stopped" and ticks[-1].stale_odom >= 5
+    assert _is_zero(commands[-1])
+    assert ros.stop("controller") == 0
+
+
+def test_killed_controller_sim_stops_applying_commands(ros: RosSession) -> None:  # noqa: F811
+    """SIGKILL the controller (no zero command on the way out): the sim's command time-out
+    ends the last command and the velocity decays."""
+    odoms = ros.collect(Odometry, "odom")
+    ros.start("ugv_sim")
+    ros.start("controller")
+    both = ("ugv_sim", "controller")
+    assert ros.spin_until(lambda: bool(odoms) and odoms[-1].twist.twist.linear.x > 0.2, 60.0,
+                          both), "the collection's excitation drives the robot"
+    ros.children["controller"].send_signal(signal.SIGKILL)
+    ros.children["controller"].wait(10)
+    killed_at = len(odoms)
+    assert ros.spin_until(lambda: odoms[-1].twist.twist.linear.x < 1e-3, 30.0, ("ugv_sim",))
+    after = [m.twist.twist.linear.x for m in odoms[killed_at:]]
+    assert after[-1] < 1e-3 and abs(odoms[-1].twist.twist.angular.z) < 1e-2
+    assert ros.stop("ugv_sim") == 0
+
+
+def test_invalid_parameter_is_refused_by_name() -> None:
+    for node, param, name in (("controller", "horizon:=0", "horizon"),
+                              ("controller", "method:=lqr", "method"),
+                              ("ugv_sim", "tau_v:=-1.0", "tau_v")):
+        result = run_node_briefly(node, param)
+        output = result.stdout + result.stderr
+        assert result.returncode != 0, output
+        assert f"'{name}'" in output, output
+        assert "Traceback" not in output, output
+
+
+def test_sigterm_exits_zero_with_a_final_zero_command(ros: RosSession) -> None:  # noqa: F811
+    records = ros.collect_records()
+    commands = ros.collect(Twist, "cmd_vel")
+    ros.start("ugv_sim")
+    ros.start("controller")
+    assert ros.spin_until(lambda: sum(r.u_v != 0.0 for _, r in records) >= 5, 60.0,
+                          ("ugv_sim", "controller"))
+    for name in ("controller", "ugv_sim"):
+        process = ros.children[name]
+        process.send_signal(signal.SIGTERM)
+        assert process.wait(30) == 0, ros.log(name)
+        assert "Traceback" not in ros.log(name)
+    ros.spin_for(0.2)
+    assert _is_zero(commands[-1]), "zero Twist on shutdown"
