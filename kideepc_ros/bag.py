@@ -15,6 +15,7 @@ rebuilds a complete bag from the chunks that reached the disk.
 from __future__ import annotations
 
 import os
+import shutil
 import struct
 import sys
 import time
@@ -464,7 +465,8 @@ def recover(source: str | os.PathLike, output: str | os.PathLike | None = None
         output: new bag directory (default ``<source>-recovered``); never overwritten.
 
     Raises:
-        BagError: nothing to recover, or ``output`` exists.
+        BagError: no intact message (nothing is left at ``output`` then), or ``output``
+            exists.
     """
     source = Path(source)
     if not source.exists():
@@ -499,4 +501,8 @@ def recover(source: str | os.PathLike, output: str | os.PathLike | None = None
             if scan.problem:
                 problems.append(scan.problem)
         counts = writer.counts
+    if not sum(counts.values()):
+        shutil.rmtree(output)  # created above, holds nothing
+        raise BagError(f"{source}: no intact message to recover"
+                       + (f" ({'; '.join(problems)})" if problems else ""))
     return RecoveryReport(source, output, counts, complete, "; ".join(problems), last)

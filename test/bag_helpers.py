@@ -74,7 +74,7 @@ def path(seconds: float, points: Sequence[tuple[float, float]]) -> Any:
 def diagnostics(seconds: float, record: TickRecord) -> Any:
     kv = _t("diagnostic_msgs/msg/KeyValue")
     status = _t("diagnostic_msgs/msg/DiagnosticStatus")(
-        level=b"\x00", name=STATUS_NAME, message=record.phase, hardware_id="kideepc",
+        level=0, name=STATUS_NAME, message=record.phase, hardware_id="kideepc",
         values=[kv(key=k, value=v) for k, v in record.to_values()])
     return _t("diagnostic_msgs/msg/DiagnosticArray")(header=header(seconds, ""),
                                                      status=[status])
@@ -121,18 +121,20 @@ def expected_metrics(records: Sequence[TickRecord], method: str) -> dict[str, An
 
 
 def write_run_bag(bag: Path, records: Sequence[TickRecord], topics: Sequence[str] = tuple(TYPES),
-                  flush_period: float = 1.0) -> dict[str, int]:
+                  chunk_size: int = 1 << 20) -> dict[str, int]:
     """A bag as a run leaves it: per tick odom, cmd_vel, reference path and diagnostics."""
-    with BagWriter(bag, flush_period=flush_period) as writer:
+    with BagWriter(bag, chunk_size=chunk_size) as writer:
         for name in topics:
             writer.add_topic(topic_from_type(name, TYPES[name], [RELIABLE]))
         for r in records:
             t = T0 + round(r.stamp * 1e9)
-            ref = (r.ref_x, r.ref_y) if r.phase == "tracking" else (r.x, r.y)
             messages = {"/odom": odometry(r.stamp, r.x, r.y),
                         "/cmd_vel": twist(r.u_v, r.u_omega),
-                        "/controller/reference_path": path(r.stamp, [ref, ref]),
                         "/diagnostics": diagnostics(r.stamp, r)}
+            if r.phase == "tracking":  # as the controller: only while solving
+                ref = (r.ref_x, r.ref_y)
+                messages["/controller/reference_path"] = path(r.stamp, [ref, ref])
             for offset, name in enumerate(topics):
-                writer.write(name, serialize(messages[name]), t + offset * 1000)
+                if name in messages:
+                    writer.write(name, serialize(messages[name]), t + offset * 1000)
         return writer.counts
