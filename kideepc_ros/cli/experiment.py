@@ -1,0 +1,134 @@
+"""``kideepc experiment``: the paper's simulation study offline (no ROS).
+
+Runs the closed loop for each method, writes ``DIR/<method>/metrics.json``, the per-step log
+(``log.npz``) and the paper's Fig. 1 / Fig. 2, and with several methods a comparison table
+``DIR/comparison.md`` (and ``.json``) next to the paper's figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .. import comparison, plots
+from ..core.config import ConfigError, load_controller_settings, load_sim_settings
+from ..core.experiment import ClosedLoopLog, run_closed_loop
+from ..core.metrics import euclidean_errors
+from ..core.reference import TimedPath
+
+METHODS = ("kideepc", "deepc", "nmpc")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``experiment``."""
+    parser = subparsers.add_parser(
+        "experiment", help="closed-loop simulation offline (no ROS), like the paper's Sec. III",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--method", choices=(*METHODS, "all"), default="all")
+    parser.add_argument("--steps", type=int, default=5000, help="tracking steps (paper: 5000)")
+    parser.add_argument("--solver", choices=("rti", "ipopt"), help="override 'solver'")
+    parser.add_argument("--qp-solver", choices=("daqp", "qpoases", "osqp"),
+                        help="override 'qp_solver'")
+    parser.add_argument("--max-solve-time", type=float, metavar="S",
+                        help="override 'max_solve_time' (s); IPOPT needs more than the "
+                        "20 Hz default to converge on this problem")
+    parser.add_argument("--reference", metavar="NAME|CSV",
+                        help="figure_eight, circle, or a CSV file of timed waypoints "
+                        "'t,x,y' (s, m, m) in the odom frame")
+    parser.add_argument("--config", type=Path, help="controller params YAML "
+                        "(default: the packaged config/controller.yaml)")
+    parser.add_argument("--sim-config", type=Path, help="ugv_sim params YAML "
+                        "(default: the packaged config/ugv_sim.yaml)")
+    parser.add_argument("--seed", type=int, help="seed of the excitation and the noise")
+    parser.add_argument("--out", type=Path, default=Path("runs/experiment"))
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def _read_waypoints(path: Path) -> TimedPath:
+    try:
+        table = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
+    except (OSError, ValueError) as error:
+        raise ConfigError(f"cannot read waypoints from {path}: {error}") from error
+    if table.shape[1] != 3:
+        raise ConfigError(f"{path}: expected 3 columns t,x,y, got {table.shape[1]}")
+    try:
+        return TimedPath.from_waypoints(table[:, 0], table[:, 1:3])
+    except ValueError as error:
+        raise ConfigError(f"{path}: {error}") from error
+
+
+def _save_run(directory: Path, method: str, log: ClosedLoopLog, metrics: dict) -> None:
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "metrics.json").write_text(json.dumps(comparison.json_safe(metrics),
+                                                       indent=2) + "\n")
+    np.savez_compressed(directory / "log.npz", time=log.time, state=log.state,
+                        reference=log.reference, inputs=log.inputs, success=log.success,
+                        solve_time=log.solve_time, work_time=log.work_time,
+                        collection_inputs=log.collection_inputs)
+    errors = euclidean_errors(log.state, log.reference)
+    plots.fig1_tracking(directory / "fig1_tracking.png",
+                        {method: (log.state[:, :2], log.reference[:, :2], log.time, errors)},
+                        title=f"Tracking performance ({method})")
+    plots.fig2_inputs(directory / "fig2_inputs.png", {method: (log.time, log.inputs)},
+                      title=f"Control signals ({method})")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the experiment; exit status 0, or 2 on a configuration error."""
+    methods = METHODS if args.method == "all" else (args.method,)
+    overrides: dict = {}
+    if args.solver:
+        overrides["solver"] = args.solver
+    if args.qp_solver:
+        overrides["qp_solver"] = args.qp_solver
+    if args.max_solve_time is not None:
+        overrides["max_solve_time"] = args.max_solve_time
+    reference = None
+    try:
+        if args.reference in ("figure_eight", "circle"):
+            overrides["reference"] = args.reference
+        elif args.reference:
+            reference = _read_waypoints(Path(args.reference))
+        if args.seed is not None:
+            overrides["excitation_seed"] = args.seed
+        plant = load_sim_settings(args.sim_config, {"noise_seed": args.seed}
+                                  if args.seed is not None else None)
+        settings = {m: load_controller_settings(args.config, {**overrides, "method": m})
+                    for m in methods}
+        if args.steps < 1:
+            raise ConfigError(f"--steps must be >= 1 (got {args.steps})")
+    except ConfigError as error:
+        print(f"kideepc experiment: {error}", file=sys.stderr)
+        return 2
+    results: dict[str, dict] = {}
+    logs: dict[str, ClosedLoopLog] = {}
+    for method in methods:
+        total = settings[method].data_length + args.steps
+        with tqdm(total=total, desc=method, unit="step", disable=args.no_progress,
+                  leave=False) as bar:
+            log = run_closed_loop(settings[method], plant, args.steps, reference, bar.update)
+        metrics = log.metrics(method)
+        metrics["solver"] = settings[method].solver
+        metrics["build_s"] = log.build_time
+        results[method], logs[method] = metrics, log
+        _save_run(args.out / method, method, log, metrics)
+        print(f"{method:8s} mean error {metrics['mean_error_m']:.4f} m, failures "
+              f"{metrics['solver_failures']}/{metrics['steps']}, mean |du| "
+              f"{metrics['mean_abs_du']:.4f}, solve median {metrics['solve_ms']['median']:.2f} "
+              f"ms p99 {metrics['solve_ms']['p99']:.2f} ms")
+    if len(methods) > 1:
+        comparison.write(args.out, results)
+        plots.fig1_tracking(args.out / "fig1_tracking.png",
+                            {m: (lg.state[:, :2], lg.reference[:, :2], lg.time,
+                                 euclidean_errors(lg.state, lg.reference))
+                             for m, lg in logs.items()})
+        plots.fig2_inputs(args.out / "fig2_inputs.png",
+                          {m: (lg.time, lg.inputs) for m, lg in logs.items()})
+        print(f"comparison: {args.out / 'comparison.md'}")
+    return 0

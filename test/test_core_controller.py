@@ -1,0 +1,128 @@
+"""Receding-horizon controller (Algorithm 1): closed-loop regression, phases, safety."""
+
+import numpy as np
+import pytest
+
+from kideepc_ros.core.config import load_controller_settings, load_sim_settings
+from kideepc_ros.core.controller import COLLECTING, RESYNC, TRACKING, RecedingHorizonController
+from kideepc_ros.core.experiment import run_closed_loop
+from kideepc_ros.core.plant import SimulatedUGV
+from kideepc_ros.core.solvers import SolveResult
+
+
+@pytest.fixture(scope="module")
+def kideepc_run():
+    return run_closed_loop(load_controller_settings(), load_sim_settings(), 400)
+
+
+def test_kideepc_closed_loop_regression(kideepc_run):
+    metrics = kideepc_run.metrics("kideepc")
+    assert metrics["steps"] == 400
+    assert metrics["solver_failures"] == 0
+    assert metrics["mean_error_m"] < 0.005
+    assert metrics["max_error_m"] < 0.03
+    # Inputs always inside the bounds, states inside theirs during tracking.
+    assert np.all(np.abs(kideepc_run.inputs) <= 1.0)
+    assert np.all(kideepc_run.state[:, 3] >= -1e-9) and np.all(kideepc_run.state[:, 3] <= 1.0)
+
+
+def test_nmpc_bound_and_deepc_run():
+    nmpc = run_closed_loop(load_controller_settings(overrides={"method": "nmpc"}),
+                           load_sim_settings(), 300).metrics("nmpc")
+    assert nmpc["solver_failures"] == 0 and nmpc["mean_error_m"] < 0.005
+    deepc = run_closed_loop(load_controller_settings(overrides={"method": "deepc"}),
+                            load_sim_settings(), 300).metrics("deepc")
+    assert deepc["steps"] == 300 and np.isfinite(deepc["mean_error_m"])
+
+
+def test_reference_starts_at_the_robot_and_collection_is_the_multisine(kideepc_run):
+    settings = load_controller_settings()
+    assert kideepc_run.collection_inputs.shape == (settings.data_length, 2)
+    np.testing.assert_allclose(kideepc_run.reference[0], kideepc_run.state[0, :3], atol=1e-12)
+    assert kideepc_run.time[0] == 0.0
+
+
+def _controller_after_collection(**overrides):
+    settings = load_controller_settings(overrides=overrides)
+    controller = RecedingHorizonController(settings)
+    plant = SimulatedUGV(load_sim_settings())
+    phases = []
+    for _ in range(settings.data_length + 5):
+        result = controller.step(plant.measure())
+        phases.append(result.phase)
+        plant.step(result.u)
+    return settings, controller, plant, phases
+
+
+def test_phases_collect_then_track():
+    settings, _, _, phases = _controller_after_collection()
+    assert phases[: settings.data_length] == [COLLECTING] * settings.data_length
+    assert phases[settings.data_length:] == [TRACKING] * 5
+
+
+def test_solver_failure_uses_shifted_plan_then_zero():
+    settings, controller, plant, _ = _controller_after_collection(max_consecutive_failures=3)
+    plan = controller._plan.copy()
+
+    def failing(w0, data, iterations=1):
+        return SolveResult(np.full_like(w0, np.nan), False, "forced", 1, 0.0, np.zeros(1))
+
+    controller.solver.solve = failing
+    commands = []
+    for _ in range(5):
+        result = controller.step(plant.measure())
+        assert not result.success and result.fallback
+        commands.append(result.u)
+        plant.step(result.u)
+    np.testing.assert_allclose(commands[0], plan[:, 1])
+    np.testing.assert_allclose(commands[2], plan[:, 3])
+    np.testing.assert_array_equal(commands[3], [0.0, 0.0])
+    assert controller.failures == 5 and controller.consecutive_failures == 5
+    assert all(np.all(np.isfinite(c)) for c in commands)
+
+
+def test_gap_resyncs_before_solving_again():
+    settings, controller, plant, _ = _controller_after_collection()
+    controller.mark_gap()
+    phases = []
+    for _ in range(settings.t_ini + 3):
+        result = controller.step(plant.measure())
+        phases.append(result.phase)
+        if result.phase == RESYNC:
+            np.testing.assert_array_equal(result.u, [0.0, 0.0])
+            assert not result.solved
+        plant.step(result.u)
+    # T_ini fresh pairs plus the current measurement rebuild the initial window (3e).
+    assert phases[: settings.t_ini] == [RESYNC] * settings.t_ini
+    assert phases[settings.t_ini:] == [TRACKING] * 3
+
+
+def test_fixed_hankel_freezes_the_offline_data():
+    settings, controller, plant, _ = _controller_after_collection(hankel_update="fixed")
+    frozen = controller._frozen.inputs.copy()
+    for _ in range(10):
+        plant.step(controller.step(plant.measure()).u)
+    np.testing.assert_array_equal(controller._frozen.inputs, frozen)
+    assert controller.failures == 0
+
+
+def test_wrapped_heading_is_unwrapped():
+    controller = RecedingHorizonController(load_controller_settings())
+    headings = [3.1, -3.1, -3.0, 3.1]
+    unwrapped = [controller.unwrap(np.array([0, 0, h, 0, 0]))[2] for h in headings]
+    np.testing.assert_allclose(unwrapped, [3.1, 2 * np.pi - 3.1, 2 * np.pi - 3.0,
+                                           3.1 + 0.0], atol=1e-9)
+
+
+def test_commands_are_clipped_and_finite():
+    settings, controller, plant, _ = _controller_after_collection()
+
+    def wild(w0, data, iterations=1):
+        result = SolveResult(w0, True, "ok", 1, 0.0, controller.problem.parameters(data))
+        return result
+
+    controller.solver.solve = wild
+    controller._w = controller._w * 1e6  # absurd plan
+    result = controller.step(plant.measure())
+    assert np.all(np.isfinite(result.u))
+    assert np.all(result.u >= settings.u_min) and np.all(result.u <= settings.u_max)

@@ -1,0 +1,100 @@
+"""Problems and solvers: the RTI QP and IPOPT agree, DeePC is solved by one QP, the
+problems are built once."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from kideepc_ros.core.config import load_controller_settings, load_sim_settings
+from kideepc_ros.core.controller import RecedingHorizonController
+from kideepc_ros.core.plant import SimulatedUGV
+from kideepc_ros.core.problems import StepData, build_problem
+from kideepc_ros.core.solvers import IpoptSolver, RtiSolver
+
+
+def _step_data(method: str, tracking_steps: int = 30):
+    """Run a short closed loop and return (controller, StepData of the next step)."""
+    settings = load_controller_settings(overrides={"method": method})
+    controller = RecedingHorizonController(settings)
+    plant = SimulatedUGV(load_sim_settings())
+    for _ in range(settings.data_length + tracking_steps):
+        plant.step(controller.step(plant.measure()).u)
+    state = controller.unwrap(plant.measure())
+    controller.recent.push(*controller._pending)
+    controller.data.push(*controller._pending)
+    controller.tracking_step += 1
+    data = StepData(controller.data.inputs, controller.data.states, controller.recent.inputs,
+                    np.vstack([controller.recent.states, state]),
+                    controller._reference_at(np.arange(1, settings.horizon + 1)))
+    return settings, controller, data
+
+
+@pytest.mark.parametrize("method", ["kideepc", "deepc", "nmpc"])
+def test_gauss_newton_converges_to_the_ipopt_solution(method):
+    settings, controller, data = _step_data(method)
+    problem = controller.problem
+    rti = RtiSolver(problem, "daqp")
+    ipopt = IpoptSolver(problem, max_iterations=200, max_wall_time=30.0)
+    w0 = controller._w
+    exact = ipopt.solve(w0, data)
+    assert exact.success, exact.status
+    gauss_newton = rti.solve(w0, data, iterations=8)
+    assert gauss_newton.success, gauss_newton.status
+    plan = problem.plan
+    u_exact = np.asarray(plan(exact.w, exact.parameters)[0])
+    u_gn = np.asarray(plan(gauss_newton.w, gauss_newton.parameters)[0])
+    np.testing.assert_allclose(u_gn, u_exact, atol=2e-4)
+    # Constraints hold at the RTI solution.
+    g = np.asarray(ca.Function("g", [problem.w, problem.p], [problem.constraints])(
+        gauss_newton.w, gauss_newton.parameters)).ravel()
+    assert np.all(g >= problem.lbg - 1e-6) and np.all(g <= problem.ubg + 1e-6)
+
+
+def test_one_qp_solves_deepc_exactly():
+    settings, controller, data = _step_data("deepc")
+    rti = RtiSolver(controller.problem, "daqp")
+    one = rti.solve(controller._w, data, iterations=1)
+    two = rti.solve(one.w, data, iterations=1)
+    plan = controller.problem.plan
+    # A second Gauss-Newton step from the solution barely moves: the residual is affine.
+    # (Not to 1e-9: the Hessian's condition number is about 1e14 with the paper's weights.)
+    np.testing.assert_allclose(np.asarray(plan(one.w, one.parameters)[0]),
+                               np.asarray(plan(two.w, two.parameters)[0]), atol=5e-5)
+
+
+@pytest.mark.parametrize("qp_solver", ["qpoases", "osqp"])
+def test_other_qp_solvers_agree_with_daqp(qp_solver):
+    settings, controller, data = _step_data("kideepc")
+    reference = RtiSolver(controller.problem, "daqp").solve(controller._w, data, 1)
+    other = RtiSolver(controller.problem, qp_solver).solve(controller._w, data, 1)
+    assert other.success, other.status
+    plan = controller.problem.plan
+    np.testing.assert_allclose(np.asarray(plan(other.w, other.parameters)[0]),
+                               np.asarray(plan(reference.w, reference.parameters)[0]),
+                               atol=1e-3)
+
+
+def test_kideepc_hankel_only_on_velocities_and_inputs():
+    settings = load_controller_settings()
+    problem = build_problem(settings)
+    columns = settings.data_length - settings.window + 1
+    assert problem.n_w == columns
+    # Parameters: H_u, H_xdyn (2L x M each), u_ini, x_dyn_ini, pose, reference.
+    expected = (2 * 2 * settings.window * columns + 2 * settings.t_ini
+                + 2 * (settings.t_ini + 1) + 3 + 3 * settings.horizon)
+    assert int(problem.p.numel()) == expected
+
+
+def test_problems_are_not_rebuilt_in_the_loop(monkeypatch):
+    settings = load_controller_settings()
+    controller = RecedingHorizonController(settings)
+    plant = SimulatedUGV(load_sim_settings())
+    built = []
+    for name in ("Function", "conic", "nlpsol"):
+        real = getattr(ca, name)
+        monkeypatch.setattr(ca, name, lambda *a, _real=real, _name=name, **k:
+                            built.append(_name) or _real(*a, **k))
+    for _ in range(settings.data_length + 20):
+        plant.step(controller.step(plant.measure()).u)
+    assert controller.solves == 20
+    assert built == []
