@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from mcap.exceptions import McapError
+from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Channel, Chunk, Footer, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType
@@ -423,6 +423,7 @@ class _Scan:
     def records(self) -> Iterator[Schema | Channel | Message]:
         with self.file.open("rb") as stream:
             reader = StreamReader(stream, emit_chunks=True, record_size_limit=1 << 30)
+            intact = 0
             try:
                 for record in reader.records:
                     if isinstance(record, Chunk):  # verified whole before any of it is used
@@ -431,10 +432,12 @@ class _Scan:
                         yield record
                     elif isinstance(record, Footer):
                         self.complete = True
+                    intact = stream.tell()
             except (McapError, struct.error, ValueError, zlib.error, UnicodeDecodeError) as error:
-                self.problem = (f"{self.file.name}: stopped at byte {stream.tell()} of "
-                                f"{self.file.stat().st_size} ({type(error).__name__}: "
-                                f"{str(error) or 'the file ends inside a record'})")
+                what = ("the file is cut off there (no MCAP footer)" if isinstance(error, EndOfFile)
+                        else f"then {type(error).__name__}: {error}")
+                self.problem = (f"{self.file.name}: intact up to byte {intact} of "
+                                f"{self.file.stat().st_size}; {what}")
 
 
 def _topic_of(channel: Channel, schema: Schema) -> BagTopic:

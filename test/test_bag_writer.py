@@ -135,7 +135,7 @@ def test_truncated_and_corrupt_files_recover_the_intact_chunks(tmp_path: Path) -
         check_bag(cut)
     report = recover(cut, tmp_path / "cut-new")
     assert 0 < report.counts["/odom"] < 40 and report.counts["/odom"] % 10 == 0
-    assert "stopped at byte" in report.problem
+    assert "intact up to byte" in report.problem and "cut off" in report.problem
 
     bad = tmp_path / "bad"
     shutil.copytree(bag, bad)
