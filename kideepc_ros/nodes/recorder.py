@@ -1,0 +1,166 @@
+"""``recorder``: writes the run's topics to a rosbag2/MCAP bag, crash-safely.
+
+Subscriptions are raw (CDR bytes are written as received, never decoded) and are created
+once a topic's publishers are discovered, with a QoS compatible with all of them, as
+``ros2 bag record`` does; their offered QoS and type hash go into the bag. The receive time
+is the MCAP log time, the publisher's source timestamp the publish time, header stamps stay
+inside the messages.
+
+Parameters:
+    output (string): bag directory to create; default ``runs/bag-<YYYYmmdd-HHMMSS>``. An
+        existing path is an error (exit status 2), never overwritten.
+    flush_period (double, s): the chunk in progress is written and fsynced at least this
+        often (default 1.0): a SIGKILL loses at most that much; ``kideepc recover`` gets the rest.
+    topics (string[]): extra topics, ``name`` (type discovered) or ``name:pkg/msg/Type``.
+
+SIGINT/SIGTERM drain what has arrived, finish the bag (``metadata.yaml``) and exit 0.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from ..bag import BagError, BagWriter, topic_from_type
+from ..core.config import ConfigError
+from .bag_ros import bag_qos, declare, message_class, subscription_qos
+from .common import run_node
+
+RUN_TOPICS = ("odom", "cmd_vel", "/controller/predicted_path", "/controller/reference_path",
+              "/diagnostics", "/clock")
+"""Recorded whenever they have publishers (``/clock`` exists only in sim clock mode)."""
+
+DISCOVERY_PERIOD = 0.1
+"""Seconds between looks at the ROS graph for publishers of topics not yet subscribed."""
+
+_DEFERRED = {signal.SIGINT, signal.SIGTERM}
+
+
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGINT/SIGTERM until the block ends, so a write is never cut in half."""
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _parse_topics(entries: list[str]) -> dict[str, str | None]:
+    wanted: dict[str, str | None] = {}
+    for entry in entries:
+        name, _, msgtype = entry.strip().partition(":")
+        if not name or (msgtype and msgtype.count("/") != 2):
+            raise ConfigError(f"parameter 'topics': {entry!r} is not 'name' or "
+                              "'name:pkg/msg/Type'")
+        wanted[name] = msgtype or None
+    return wanted
+
+
+class Recorder(Node):
+    """Subscribes to the run's topics as their publishers appear and writes every message."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        output = declare(self, "output", "", ParameterType.PARAMETER_STRING,
+                         "bag directory to create (never overwritten); default "
+                         "runs/bag-<timestamp>")
+        flush_period = declare(self, "flush_period", 1.0, ParameterType.PARAMETER_DOUBLE,
+                               "max seconds between flushes to disk [s]", "> 0")
+        extra = declare(self, "topics", Parameter.Type.STRING_ARRAY,
+                        ParameterType.PARAMETER_STRING_ARRAY,
+                        "extra topics: 'name' or 'name:pkg/msg/Type'") or []
+        if not flush_period > 0.0:
+            raise ConfigError(f"parameter 'flush_period' must be > 0 s (got {flush_period})")
+        wanted = _parse_topics([*RUN_TOPICS, *extra])
+        self._wanted = {self.resolve_topic_name(name): kind for name, kind in wanted.items()}
+        self._skipped: set[str] = set()
+        self._subs: dict[str, Any] = {}
+        self.received = 0
+        path = output or time.strftime("runs/bag-%Y%m%d-%H%M%S")
+        try:
+            self._writer = BagWriter(path, flush_period=flush_period)
+        except BagError as error:
+            raise ConfigError(f"parameter 'output': {error}") from error
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._discovery = self.create_timer(DISCOVERY_PERIOD, self._discover, clock=steady)
+        self.create_timer(flush_period, self._flush, clock=steady)
+        self.get_logger().info(f"recording to {self._writer.path} (flush every "
+                               f"{flush_period:g} s)")
+        self._discover()
+
+    def _discover(self) -> None:
+        for name, wanted_type in self._wanted.items():
+            if name in self._subs or name in self._skipped:
+                continue
+            infos = self.get_publishers_info_by_topic(name)
+            if wanted_type:
+                infos = [i for i in infos if i.topic_type == wanted_type]
+            if infos:
+                self._subscribe(name, infos)
+        if len(self._subs) + len(self._skipped) == len(self._wanted):
+            self._discovery.cancel()
+
+    def _subscribe(self, name: str, infos: list[Any]) -> None:
+        msgtype = sorted(i.topic_type for i in infos)[0]
+        infos = [i for i in infos if i.topic_type == msgtype]
+        try:
+            cls = message_class(msgtype)
+            topic = topic_from_type(name, msgtype, [bag_qos(i.qos_profile) for i in infos],
+                                    str(infos[0].topic_type_hash))
+        except (ImportError, BagError) as error:
+            self.get_logger().error(f"not recording {name} [{msgtype}]: {error}")
+            self._skipped.add(name)
+            return
+        qos = subscription_qos([i.qos_profile for i in infos])
+        with signals_deferred():
+            self._writer.add_topic(topic)
+        self._subs[name] = self.create_subscription(
+            cls, name, lambda data, info: self._on_message(name, data, info), qos, raw=True)
+        self.get_logger().info(f"recording {name} [{msgtype}] ({qos.reliability.name.lower()}, "
+                               f"{qos.durability.name.lower()})")
+
+    def _on_message(self, name: str, data: bytes, info: dict[str, Any]) -> None:
+        now = self.get_clock().now().nanoseconds
+        with signals_deferred():
+            self._writer.write(name, data, now, info.get("source_timestamp") or None,
+                               info.get("publication_sequence_number") or 0)
+        self.received += 1
+
+    def _flush(self) -> None:
+        with signals_deferred():
+            self._writer.flush()
+
+    def on_shutdown(self) -> None:
+        """Write what has already arrived, then finish the bag."""
+        deadline = time.monotonic() + 2.0
+        try:
+            while time.monotonic() < deadline:
+                before = self.received
+                rclpy.spin_once(self, timeout_sec=0.05)
+                if self.received == before:
+                    break
+        finally:
+            counts = self._writer.close()
+        summary = ", ".join(f"{t}: {n}" for t, n in counts.items()) or "no topics"
+        self.get_logger().info(f"bag closed: {self._writer.path} ({sum(counts.values())} "
+                               f"messages; {summary})")
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``recorder``."""
+    return run_node(Recorder, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,150 @@
+"""The recorder node with publishers in this process: what was sent is what two independent
+readers get back; SIGKILL loses at most about one flush period; an existing path is refused."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Twist
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
+from rclpy.duration import Duration
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
+from rosbags.highlevel import AnyReader
+from std_msgs.msg import String
+
+from kideepc_ros.bag import BagError, check_bag, jazzy_typestore, read_messages
+from kideepc_ros.cli import main
+from kideepc_ros.tick_record import STATUS_NAME, TickRecord
+
+COUNT = 40
+FLUSH_PERIOD = 1.0
+LOSS_MARGIN = 0.5
+"""Seconds beyond the flush period a SIGKILL may cost (delivery, a late timer on 2 cores)."""
+
+
+def _messages(i: int) -> dict[str, Any]:
+    odom = Odometry()
+    odom.header.stamp.sec, odom.header.stamp.nanosec = 1000 + i, 7 * i
+    odom.header.frame_id = "odom"
+    odom.pose.pose.position.x = float(i)
+    cmd = Twist()
+    cmd.linear.x, cmd.angular.z = 0.01 * i, -0.02 * i
+    path = PathMsg()
+    path.header.frame_id = "odom"
+    for k in range(3):
+        pose = PoseStamped()
+        pose.pose.position.x = float(i + k)
+        path.poses.append(pose)
+    status = DiagnosticStatus(name=STATUS_NAME, values=[
+        KeyValue(key=k, value=v) for k, v in TickRecord(stamp=0.05 * i, tracking_step=i,
+                                                        x=float(i)).to_values()])
+    return {"/odom": odom, "/cmd_vel": cmd, "/controller/reference_path": path,
+            "/diagnostics": DiagnosticArray(status=[status]), "/chatter": String(data=f"hi {i}")}
+
+
+def test_recorded_bag_matches_what_was_sent(ros: RosSession, tmp_path: Path) -> None:  # noqa: F811
+    bag = tmp_path / "run" / "bag"
+    ros.start("recorder", f"output:={bag}", "topics:=['/chatter:std_msgs/msg/String']")
+    types = {"/odom": Odometry, "/cmd_vel": Twist, "/controller/reference_path": PathMsg,
+             "/diagnostics": DiagnosticArray, "/chatter": String}
+    best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+    publishers = {name: ros.node.create_publisher(kind, name, best_effort if name == "/chatter"
+                                                  else QoSProfile(depth=100))
+                  for name, kind in types.items()}
+    for publisher in publishers.values():
+        ros.wait_matched(publisher, alive=("recorder",))
+    sent = [_messages(i) for i in range(COUNT)]
+    for messages in sent:
+        for name, msg in messages.items():
+            publishers[name].publish(msg)
+        time.sleep(0.005)  # a steady stream, not one burst (paces the best-effort topic)
+    for name, publisher in publishers.items():
+        if name != "/chatter":
+            assert publisher.wait_for_all_acked(Duration(seconds=5)), name
+    assert ros.stop("recorder") == 0, ros.log("recorder")
+
+    with AnyReader([bag]) as reader:  # rosbags: metadata.yaml + embedded definitions
+        connections = {c.topic: c for c in reader.connections}
+        got = {name: [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages([c])]
+               for name, c in connections.items()}
+    assert set(connections) == set(types)
+    for name in ("/odom", "/cmd_vel", "/controller/reference_path", "/diagnostics"):
+        assert connections[name].msgcount == COUNT == len(got[name]), name
+        assert connections[name].digest == jazzy_typestore().hash_rihs01(connections[name].msgtype)
+    assert [(m.header.stamp.sec, m.header.stamp.nanosec, m.pose.pose.position.x)
+            for m in got["/odom"]] == [(1000 + i, 7 * i, float(i)) for i in range(COUNT)]
+    assert [m.angular.z for m in got["/cmd_vel"]] == [-0.02 * i for i in range(COUNT)]
+    assert [[p.pose.position.x for p in m.poses] for m in got["/controller/reference_path"]] == [
+        [float(i + k) for k in range(3)] for i in range(COUNT)]
+    records = [TickRecord.from_values([(kv.key, kv.value) for kv in m.status[0].values])
+               for m in got["/diagnostics"]]
+    assert [(r.tracking_step, r.x) for r in records] == [(i, float(i)) for i in range(COUNT)]
+    chatter = [int(m.data.split()[1]) for m in got["/chatter"]]  # best effort: in order,
+    assert chatter == sorted(set(chatter)) and len(chatter) >= COUNT - 2  # rare loss allowed
+    qos = {n: c.ext.offered_qos_profiles[0].reliability.name for n, c in connections.items()}
+    assert qos["/chatter"] == "BEST_EFFORT" and qos["/odom"] == "RELIABLE"
+
+    with next(bag.glob("*.mcap")).open("rb") as stream:  # the mcap library + mcap_ros2
+        decoded = list(make_reader(stream, decoder_factories=[DecoderFactory()])
+                       .iter_decoded_messages(topics=["/odom"]))
+    assert [d.pose.pose.position.x for _, _, _, d in decoded] == [float(i) for i in range(COUNT)]
+    for _, channel, message, _ in decoded:
+        assert channel.metadata["topic_type_hash"] == connections["/odom"].digest
+        assert 0 < message.publish_time <= message.log_time + 10**8  # send <= receive (+skew)
+        assert message.log_time - message.publish_time < 30 * 10**9
+
+
+def test_sigkill_loses_at_most_one_flush_period(ros: RosSession, tmp_path: Path) -> None:  # noqa: F811
+    bag = tmp_path / "killed"
+    recorder = ros.start("recorder", f"output:={bag}", f"flush_period:={FLUSH_PERIOD}")
+    publisher = ros.node.create_publisher(Odometry, "/odom", QoSProfile(depth=100))
+    ros.wait_matched(publisher, alive=("recorder",))
+    sent: list[float] = []
+    period, start = 0.02, time.monotonic()
+    for i in range(int(3.3 / period)):  # 3.3 s at 50 Hz, then the recorder dies mid-stream
+        msg = Odometry()
+        msg.pose.pose.position.x = float(i)
+        publisher.publish(msg)
+        sent.append(time.monotonic())
+        time.sleep(max(0.0, start + (i + 1) * period - time.monotonic()))
+    os.killpg(recorder.pid, signal.SIGKILL)
+    killed_at = time.monotonic()
+    recorder.wait(timeout=10)
+
+    try:
+        check_bag(bag)
+        raise AssertionError("a killed recorder left a closed bag")
+    except BagError as error:
+        assert "not closed" in str(error) and "kideepc recover" in str(error)
+    new = tmp_path / "recovered"
+    assert main(["recover", str(bag), "--out", str(new)]) == 0
+    check_bag(new)
+    got = [int(m.msg.pose.pose.position.x) for m in read_messages(new, ["/odom"])]
+    assert got == list(range(len(got))), "recovered messages must be a gap-free prefix"
+    with next(new.glob("*.mcap")).open("rb") as stream:
+        assert make_reader(stream).get_summary().statistics.message_count == len(got)
+    lost_seconds = killed_at - sent[len(got)] if len(got) < len(sent) else 0.0
+    print(f"SIGKILL: sent {len(sent)}, recovered {len(got)}, lost {len(sent) - len(got)} "
+          f"= the last {lost_seconds:.2f} s")
+    assert len(got) > 0
+    assert lost_seconds <= FLUSH_PERIOD + LOSS_MARGIN, (len(sent), len(got), lost_seconds)
+
+
+def test_existing_output_is_refused(tmp_path: Path) -> None:
+    existing = tmp_path / "bag"
+    existing.mkdir()
+    (existing / "keep.txt").write_text("precious")
+    run = run_node_briefly("recorder", f"output:={existing}")
+    assert run.returncode == 2, run
+    assert "never overwritten" in run.stderr and str(existing) in run.stderr
+    assert "Traceback" not in run.stderr
+    assert [p.name for p in existing.iterdir()] == ["keep.txt"]
