@@ -1,0 +1,166 @@
+"""``replay``: republishes a recorded bag on its original topics at the recorded pace.
+
+Messages are published as the recorded CDR bytes (never decoded), each at its receive time
+relative to the first, divided by ``rate``, with the recorded reliability and durability, so
+RViz, Foxglove or another controller can consume them. The node exits 0 at the end of the bag.
+
+Parameters:
+    bag (string): bag directory (required).
+    rate (double): playback speed factor (default 1.0, > 0).
+    publish_clock (bool): publish ``/clock`` with the bag's time (receive times) while playing,
+        instead of any recorded ``/clock`` (default false).
+    wait_for_subscribers (int): before playing, wait up to 10 s until every topic has at least
+        this many subscribers (default 0: start at once).
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from typing import Any
+
+from rcl_interfaces.msg import ParameterType
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from ..bag import BagError, check_bag, open_bag
+from ..core.config import ConfigError
+from .bag_ros import declare, message_class, publisher_qos
+from .common import run_node
+
+CLOCK_PERIOD = 0.01
+"""Wall seconds between ``/clock`` messages while waiting for the next message."""
+
+WAIT_TIMEOUT = 10.0
+"""Seconds ``wait_for_subscribers`` waits at most."""
+
+ACK_TIMEOUT = 1.0
+"""Seconds to wait at the end for reliable subscribers to acknowledge the last messages."""
+
+
+class Replay(Node):
+    """Plays the bag in a worker thread; shuts the context down when done."""
+
+    def __init__(self) -> None:
+        super().__init__("replay")
+        bag = declare(self, "bag", "", ParameterType.PARAMETER_STRING, "bag directory")
+        self._speed = declare(self, "rate", 1.0, ParameterType.PARAMETER_DOUBLE,
+                            "playback speed factor")
+        self._with_clock = declare(self, "publish_clock", False, ParameterType.PARAMETER_BOOL,
+                             "publish /clock with the bag time")
+        self._min_subs = declare(self, "wait_for_subscribers", 0,
+                                   ParameterType.PARAMETER_INTEGER,
+                                   "subscribers per topic to wait for before playing")
+        if not bag:
+            raise ConfigError("parameter 'bag' is required (a bag directory)")
+        if not self._speed > 0.0:
+            raise ConfigError(f"parameter 'rate' must be > 0 (got {self._speed})")
+        try:
+            self._bag = check_bag(bag)
+            with open_bag(self._bag) as reader:
+                connections = list(reader.connections)
+        except BagError as error:
+            raise ConfigError(f"parameter 'bag': {error}") from error
+        self._pubs: dict[str, Any] = {}
+        for connection in connections:
+            if self._with_clock and connection.topic == "/clock":
+                continue
+            try:
+                cls = message_class(connection.msgtype)
+            except ImportError as error:
+                self.get_logger().warning(f"not replaying {connection.topic}: {error}")
+                continue
+            qos = publisher_qos(getattr(connection.ext, "offered_qos_profiles", []))
+            self._pubs[connection.topic] = self.create_publisher(cls, connection.topic,
+                                                                       qos)
+        self._clock_out = (self.create_publisher(Clock, "/clock", 10) if self._with_clock
+                           else None)
+        self.published = 0
+        self.exit_code = 0
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._run, name="replay", daemon=True)
+        self._worker.start()
+
+    def _publish_clock(self, stamp_ns: int) -> None:
+        if self._clock_out is not None:
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = divmod(stamp_ns, 10**9)
+            self._clock_out.publish(msg)
+
+    def _wait_until(self, due: float, bag_time: int, wall_start: float, first: int) -> None:
+        while not self._stop.is_set():
+            left = due - time.monotonic()
+            if left <= 0:
+                return
+            if self._clock_out is not None:
+                elapsed = (time.monotonic() - wall_start) * self._speed
+                self._publish_clock(min(bag_time, first + int(elapsed * 1e9)))
+            self._stop.wait(min(left, CLOCK_PERIOD) if self._clock_out else left)
+
+    def _wait_for_subscribers(self) -> None:
+        deadline = time.monotonic() + WAIT_TIMEOUT
+        while self._min_subs > 0 and not self._stop.is_set():
+            short = [t for t, p in self._pubs.items()
+                     if p.get_subscription_count() < self._min_subs]
+            if not short:
+                return
+            if time.monotonic() > deadline:
+                self.get_logger().warning(f"playing without subscribers on {', '.join(short)}")
+                return
+            self._stop.wait(0.05)
+
+    def _play(self) -> None:
+        self._wait_for_subscribers()
+        with open_bag(self._bag) as reader:
+            connections = [c for c in reader.connections if c.topic in self._pubs]
+            wall_start = time.monotonic()
+            self.get_logger().info(f"playing {self._bag} at rate {self._speed:g}")
+            first: int | None = None
+            for connection, stamp, raw in reader.messages(connections=connections):
+                first = stamp if first is None else first
+                self._wait_until(wall_start + (stamp - first) / 1e9 / self._speed, stamp,
+                                 wall_start, first)
+                if self._stop.is_set():
+                    return
+                self._publish_clock(stamp)
+                self._pubs[connection.topic].publish(bytes(raw))
+                self.published += 1
+        # Reliable readers have usually acknowledged by now; Fast DDS confirms unbounded types
+        # only with its next heartbeat (up to 3 s), so the wait is capped.
+        deadline = time.monotonic() + ACK_TIMEOUT
+        for publisher in self._pubs.values():
+            left = max(0.0, deadline - time.monotonic())
+            publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+
+    def _run(self) -> None:
+        try:
+            self._play()
+            self.get_logger().info(f"replayed {self.published} messages from {self._bag}")
+        except BagError as error:
+            self.get_logger().error(str(error))
+            self.exit_code = 1
+        finally:
+            self.context.try_shutdown()
+
+    def on_shutdown(self) -> None:
+        """Stop playing (SIGINT/SIGTERM or end of bag)."""
+        self._stop.set()
+        self._worker.join(timeout=5.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``replay``: 0 at the end of the bag, 1 if it became unreadable."""
+    nodes: list[Replay] = []
+
+    def factory() -> Replay:
+        nodes.append(Replay())
+        return nodes[-1]
+
+    code = run_node(factory, args)
+    return code or (nodes[0].exit_code if nodes else 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

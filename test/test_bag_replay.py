@@ -1,0 +1,54 @@
+"""The replay node: a bag's messages come back on their topics, unchanged, with ``/clock``."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from bag_helpers import T0, stamp, synthetic_records, write_run_bag
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
+from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
+from rosgraph_msgs.msg import Clock
+
+
+def test_replay_republishes_every_message_and_the_clock(ros: RosSession,  # noqa: F811
+                                                        tmp_path: Path) -> None:
+    records = synthetic_records(collect=5, track=40)  # 45 ticks at 20 Hz: 2.2 s of bag
+    bag = tmp_path / "bag"
+    counts = write_run_bag(bag, records)
+    odom = ros.collect(Odometry, "/odom")
+    cmd = ros.collect(Twist, "/cmd_vel")
+    paths = ros.collect(PathMsg, "/controller/reference_path")
+    ticks = ros.collect_records()
+    clock = ros.collect(Clock, "/clock")
+    replay = ros.start("replay", f"bag:={bag}", "rate:=4.0", "publish_clock:=true",
+                       "wait_for_subscribers:=1")
+    done = ros.spin_until(lambda: replay.poll() is not None and len(odom) == counts["/odom"]
+                          and len(ticks) == counts["/diagnostics"], timeout=60.0)
+    assert done, (len(odom), len(ticks), ros.log("replay"))
+    assert replay.returncode == 0, ros.log("replay")
+
+    assert [m.pose.pose.position.x for m in odom] == [r.x for r in records]
+    assert [(m.header.stamp.sec, m.header.stamp.nanosec) for m in odom] == [
+        (stamp(r.stamp).sec, stamp(r.stamp).nanosec) for r in records]
+    assert [(m.linear.x, m.angular.z) for m in cmd] == [(r.u_v, r.u_omega) for r in records]
+    assert len(paths) == counts["/controller/reference_path"] == 40
+    assert [t.to_values() for _, t in ticks] == [r.to_values() for r in records]
+    stamps = [m.clock.sec * 10**9 + m.clock.nanosec for m in clock]
+    assert stamps and stamps == sorted(stamps)
+    assert T0 <= stamps[0] and stamps[-1] <= T0 + round(records[-1].stamp * 1e9) + 10**4
+
+
+def test_replay_refuses_a_truncated_bag(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    write_run_bag(bag, synthetic_records(collect=5, track=10))
+    cut = tmp_path / "cut"
+    shutil.copytree(bag, cut)
+    data = (bag / "bag_0.mcap").read_bytes()
+    (cut / "bag_0.mcap").write_bytes(data[: len(data) // 2])
+    run = run_node_briefly("replay", f"bag:={cut}")
+    assert run.returncode == 2, run
+    assert "truncated" in run.stderr and "kideepc recover" in run.stderr
+    assert "Traceback" not in run.stderr
