@@ -73,9 +73,15 @@ def _column(records: Sequence[TickRecord], *names: str) -> np.ndarray:
         len(records), len(names))
 
 
-def tracking_samples(records: Sequence[TickRecord]) -> RunSamples:
-    """Samples of the tracking ticks of ``records`` (in order), and the run's counters."""
-    ticks = [r for r in records if r.phase == "tracking"]
+def tracking_samples(records: Sequence[TickRecord], steps: int | None = None) -> RunSamples:
+    """Samples of the tracking ticks of ``records`` (in order), and the run's counters.
+
+    Args:
+        records: a run's tick records in order.
+        steps: keep only the first ``steps`` tracking steps (``tracking_step < steps``).
+    """
+    ticks = [r for r in records if r.phase == "tracking"
+             and (steps is None or r.tracking_step < steps)]
     finite = [r for r in ticks if all(math.isfinite(v) for v in (r.x, r.y, r.ref_x, r.ref_y))]
     notes = []
     if len(finite) < len(ticks):
@@ -123,7 +129,8 @@ def _stamp(header: Any) -> float:
     return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
 
-def _from_topics(path: Path, topics: dict[str, tuple[str, int]]) -> RunSamples:
+def _from_topics(path: Path, topics: dict[str, tuple[str, int]], steps: int | None
+                 ) -> RunSamples:
     """Tracking error from odom vs the reference path, inputs from cmd_vel (no diagnostics)."""
     odom_t, odom_xy, ref_t, ref_xy, cmd_t, cmd = [], [], [], [], [], []
     for m in read_messages(path, [t for t in (ODOM, REFERENCE_PATH, CMD_VEL) if t in topics]):
@@ -139,7 +146,7 @@ def _from_topics(path: Path, topics: dict[str, tuple[str, int]]) -> RunSamples:
             cmd.append((m.msg.linear.x, m.msg.angular.z))
     notes = [f"no {DIAGNOSTICS}: solver_failures, solve_ms, work_ms, jitter_ms and the "
              "counters are unavailable"]
-    usable = [i for i, t in enumerate(ref_t) if odom_t and t >= odom_t[0]]
+    usable = [i for i, t in enumerate(ref_t) if odom_t and t >= odom_t[0]][:steps]
     if not usable:
         notes.append(f"no {REFERENCE_PATH} poses with odometry before them: no tracking error")
     index = np.searchsorted(np.asarray(odom_t), np.asarray(ref_t)[usable], side="right") - 1
@@ -157,8 +164,8 @@ def _from_topics(path: Path, topics: dict[str, tuple[str, int]]) -> RunSamples:
         input_time=np.asarray(cmd_t) - (cmd_t[0] if cmd_t else 0.0))
 
 
-def load_bag(path: str | Path) -> tuple[RunSamples, dict[str, Any]]:
-    """Samples and metrics of one bag.
+def load_bag(path: str | Path, steps: int | None = None) -> tuple[RunSamples, dict[str, Any]]:
+    """Samples and metrics of one bag (of its first ``steps`` tracking steps if given).
 
     Raises:
         BagError: the bag is truncated or damaged.
@@ -168,11 +175,11 @@ def load_bag(path: str | Path) -> tuple[RunSamples, dict[str, Any]]:
     counts = {name: count for name, (_, count) in topics.items()}
     if topics.get(DIAGNOSTICS, ("", 0))[1]:
         records = records_from_statuses(m.msg for m in read_messages(path, [DIAGNOSTICS]))
-        samples = tracking_samples(records)
+        samples = tracking_samples(records, steps)
         if not records:
             samples.notes.append(f"{DIAGNOSTICS} has no '{STATUS_NAME}' status")
     else:
-        samples = _from_topics(path, topics)
+        samples = _from_topics(path, topics, steps)
     if not samples.time.size:
         samples.notes.append("no tracking steps: error metrics unavailable")
     missing = [t for t in (ODOM, CMD_VEL, REFERENCE_PATH, DIAGNOSTICS) if not counts.get(t)]

@@ -55,6 +55,13 @@ def test_analyze_reproduces_core_metrics_and_draws_both_figures(tmp_path: Path) 
     _assert_png(out / "fig1_tracking.png")
     _assert_png(out / "fig2_inputs.png")
 
+    assert main(["analyze", str(tmp_path / "run" / "bag"), "--steps", "150", "--out",
+                 str(tmp_path / "first150")]) == 0  # the first N steps, as a live run counted
+    first = json.loads((tmp_path / "first150" / "run" / "bag" / "metrics.json").read_text())
+    _assert_close(first, expected_metrics([r for r in records if r.tracking_step < 150],
+                                          "kideepc"))
+    assert first["steps"] == 150
+
 
 def test_two_bags_give_the_papers_table_side_by_side(tmp_path: Path) -> None:
     kideepc = synthetic_records("kideepc", noise=0.03, seed=1)

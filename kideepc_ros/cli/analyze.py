@@ -28,6 +28,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("bags", type=Path, nargs="+", metavar="BAG", help="bag directories")
     parser.add_argument("--out", type=Path, default=Path("analysis"), metavar="DIR",
                         help="output directory (default: analysis)")
+    parser.add_argument("--steps", type=int, default=None, metavar="N",
+                        help="use only the first N tracking steps of each bag (e.g. the "
+                        "paper's 5000, or the tracking ticks a live run reported)")
     parser.set_defaults(func=run)
 
 
@@ -67,12 +70,15 @@ def _summary(name: str, record: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     """Analyse every bag; 1 if any bag could not be read (the others are still analysed)."""
     out: Path = args.out
+    if args.steps is not None and args.steps < 1:
+        print("kideepc analyze: --steps must be >= 1", file=sys.stderr)
+        return 2
     samples: dict[str, RunSamples] = {}
     records: dict[str, dict[str, Any]] = {}
     failed = 0
     for path, name in zip(args.bags, labels(list(args.bags)), strict=True):
         try:
-            samples[name], records[name] = load_bag(path)
+            samples[name], records[name] = load_bag(path, args.steps)
         except BagError as error:
             print(f"kideepc analyze: {error}", file=sys.stderr)
             failed += 1
