@@ -41,6 +41,7 @@ class StepResult:
         status: solver status text ('' when no solve).
         iterations: solver iterations.
         solve_time: solver wall time (s), 0 when no solve.
+        qp_time: of which inside the QP solver (s) (IPOPT: the whole solve).
         work_time: wall time of the whole step: buffers, packing, solve, plan (s).
         slack_norm: ||sigma|| of the initial window (Hankel methods), else 0.
         reference_pose: x_kin^ref at this step (3,), NaN while not tracking.
@@ -57,6 +58,7 @@ class StepResult:
     status: str = ""
     iterations: int = 0
     solve_time: float = 0.0
+    qp_time: float = 0.0
     work_time: float = 0.0
     slack_norm: float = 0.0
     reference_pose: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
@@ -204,6 +206,7 @@ class RecedingHorizonController:
         self.solves += 1
         result = StepResult(np.zeros(N_INPUT), TRACKING, solved=True, status=solution.status,
                             iterations=solution.iterations, solve_time=solution.solve_time,
+                            qp_time=solution.qp_time,
                             reference_pose=self._reference_at(0),
                             reference_window=reference_window, tracking_step=self.tracking_step)
         if solution.success:

@@ -29,6 +29,7 @@ class ClosedLoopLog:
         inputs: command applied, (n, 2).
         success: solver success flags, (n,).
         solve_time: solver wall time (s), (n,).
+        qp_time: of which inside the QP solver (s), (n,).
         work_time: whole controller step (s), (n,).
         collection_inputs: inputs of the collection phase, (T, 2).
         build_time: problem + solver build time (s).
@@ -40,6 +41,7 @@ class ClosedLoopLog:
     inputs: np.ndarray
     success: np.ndarray
     solve_time: np.ndarray
+    qp_time: np.ndarray
     work_time: np.ndarray
     collection_inputs: np.ndarray
     build_time: float
@@ -71,12 +73,13 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
         if result.phase == TRACKING or result.tracking_step >= 0:
             rows.append((result.tracking_step * settings.sample_time, plant.state.copy(),
                          result.reference_pose, result.u, result.success, result.solve_time,
-                         result.work_time))
+                         result.qp_time, result.work_time))
         else:
             collection.append(result.u)
         plant.step(result.u)
         if progress is not None:
             progress(1)
-    time, state, ref, u, success, solve, work = (np.array(c) for c in zip(*rows, strict=True))
-    return ClosedLoopLog(time, state, ref, u, success.astype(bool), solve, work,
+    time, state, ref, u, success, solve, qp, work = (np.array(c) for c in
+                                                     zip(*rows, strict=True))
+    return ClosedLoopLog(time, state, ref, u, success.astype(bool), solve, qp, work,
                          np.array(collection), controller.build_time)

@@ -32,6 +32,7 @@ class SolveResult:
         iterations: solver iterations (RTI: the number of QPs).
         solve_time: wall time of the solver call(s) only (s).
         parameters: the problem's parameter vector ``p`` of this step (for the plan).
+        qp_time: wall time inside the QP solver (s); for IPOPT the whole solve.
     """
 
     w: np.ndarray
@@ -40,6 +41,7 @@ class SolveResult:
     iterations: int
     solve_time: float
     parameters: np.ndarray
+    qp_time: float = 0.0
 
 
 _QP_OPTIONS = {
@@ -126,7 +128,7 @@ class RtiSolver:
         lin, qp = self._linearise, self._qp
         w = np.array(w0, dtype=float)
         lin.inputs[1][:] = p
-        elapsed = 0.0
+        elapsed = qp_elapsed = 0.0
         success, status = True, "no QP"
         for _ in range(iterations):
             start = time.perf_counter()
@@ -140,7 +142,9 @@ class RtiSolver:
             qp.inputs[self._qp_in["uba"]][:] = problem.ubg - g
             qp.inputs[self._qp_in["lbx"]][:] = problem.lbw - w
             qp.inputs[self._qp_in["ubx"]][:] = problem.ubw - w
+            qp_start = time.perf_counter()
             code = qp()
+            qp_elapsed += time.perf_counter() - qp_start
             stats = qp.stats()
             elapsed += time.perf_counter() - start
             step = qp.outputs[self._qp_x]
@@ -150,7 +154,7 @@ class RtiSolver:
             if not success:
                 break
             w = w + step
-        return SolveResult(w, success, status, iterations, elapsed, p)
+        return SolveResult(w, success, status, iterations, elapsed, p, qp_elapsed)
 
 
 class IpoptSolver:
@@ -201,7 +205,7 @@ class IpoptSolver:
         if success:
             self._lam_g = np.asarray(solution["lam_g"]).ravel()
         return SolveResult(w, success, str(stats.get("return_status", "")),
-                           int(stats.get("iter_count", 0)), elapsed, p)
+                           int(stats.get("iter_count", 0)), elapsed, p, elapsed)
 
 
 def build_solver(problem: Problem, solver: str, qp_solver: str = "daqp",
