@@ -1,10 +1,13 @@
 """``recorder``: writes the run's topics to a rosbag2/MCAP bag, crash-safely.
 
-Subscriptions are raw (CDR bytes are written as received, never decoded) and are created
-once a topic's publishers are discovered, with a QoS compatible with all of them, as
-``ros2 bag record`` does; their offered QoS and type hash go into the bag. The receive time
-is the MCAP log time, the publisher's source timestamp the publish time, header stamps stay
-inside the messages.
+Subscriptions are raw (CDR bytes are written as received, never decoded). The run's topics
+and ``name:type`` topics are subscribed at start (reliable), so a publisher started later loses
+nothing to discovery; a ``name`` topic is subscribed once its publishers (and so its type) are
+discovered; a best-effort publisher makes the recorder resubscribe best-effort (a reliable
+subscription would not match it), as ``ros2 bag record`` adapts its QoS. At a topic's first
+message its publishers' offered QoS and type hash go into the bag. The receive time is the
+MCAP log time, the publisher's source timestamp the publish time, header stamps stay inside
+the messages.
 
 Parameters:
     output (string): bag directory to create; default ``runs/bag-<YYYYmmdd-HHMMSS>``. An
@@ -30,18 +33,22 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import ReliabilityPolicy
 
-from ..bag import BagError, BagWriter, topic_from_type
+from ..bag import BagError, BagWriter, message_definition, topic_from_type
 from ..core.config import ConfigError
 from .bag_ros import bag_qos, declare, message_class, subscription_qos
 from .common import run_node
 
-RUN_TOPICS = ("odom", "cmd_vel", "/controller/predicted_path", "/controller/reference_path",
-              "/diagnostics", "/clock")
-"""Recorded whenever they have publishers (``/clock`` exists only in sim clock mode)."""
+RUN_TOPICS = {"odom": "nav_msgs/msg/Odometry", "cmd_vel": "geometry_msgs/msg/Twist",
+              "/controller/predicted_path": "nav_msgs/msg/Path",
+              "/controller/reference_path": "nav_msgs/msg/Path",
+              "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+              "/clock": "rosgraph_msgs/msg/Clock"}
+"""Always recorded (``/clock`` exists only in sim clock mode)."""
 
-DISCOVERY_PERIOD = 0.1
-"""Seconds between looks at the ROS graph for publishers of topics not yet subscribed."""
+DISCOVERY_PERIOD = 0.2
+"""Seconds between looks at the ROS graph (topics of unknown type, best-effort publishers)."""
 
 _DEFERRED = {signal.SIGINT, signal.SIGTERM}
 
@@ -68,7 +75,7 @@ def _parse_topics(entries: list[str]) -> dict[str, str | None]:
 
 
 class Recorder(Node):
-    """Subscribes to the run's topics as their publishers appear and writes every message."""
+    """Subscribes to the run's topics and writes every message as it arrives."""
 
     def __init__(self) -> None:
         super().__init__("recorder")
@@ -82,10 +89,10 @@ class Recorder(Node):
                         "extra topics: 'name' or 'name:pkg/msg/Type'") or []
         if not flush_period > 0.0:
             raise ConfigError(f"parameter 'flush_period' must be > 0 s (got {flush_period})")
-        wanted = _parse_topics([*RUN_TOPICS, *extra])
+        wanted = {**RUN_TOPICS, **_parse_topics(extra)}
         self._wanted = {self.resolve_topic_name(name): kind for name, kind in wanted.items()}
         self._skipped: set[str] = set()
-        self._subs: dict[str, Any] = {}
+        self._subs: dict[str, tuple[Any, str, bool]] = {}  # subscription, type, reliable
         self.received = 0
         path = output or time.strftime("runs/bag-%Y%m%d-%H%M%S")
         try:
@@ -93,45 +100,62 @@ class Recorder(Node):
         except BagError as error:
             raise ConfigError(f"parameter 'output': {error}") from error
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._discovery = self.create_timer(DISCOVERY_PERIOD, self._discover, clock=steady)
+        self.create_timer(DISCOVERY_PERIOD, self._discover, clock=steady)
         self.create_timer(flush_period, self._flush, clock=steady)
         self.get_logger().info(f"recording to {self._writer.path} (flush every "
                                f"{flush_period:g} s)")
+        for name, msgtype in self._wanted.items():
+            if msgtype:  # subscribed before the publisher exists: its first messages count
+                self._subscribe(name, msgtype, [])
         self._discover()
 
     def _discover(self) -> None:
         for name, wanted_type in self._wanted.items():
-            if name in self._subs or name in self._skipped:
+            if name in self._skipped:
                 continue
-            infos = self.get_publishers_info_by_topic(name)
-            if wanted_type:
-                infos = [i for i in infos if i.topic_type == wanted_type]
-            if infos:
-                self._subscribe(name, infos)
-        if len(self._subs) + len(self._skipped) == len(self._wanted):
-            self._discovery.cancel()
+            current = self._subs.get(name)
+            msgtype = wanted_type or (current[1] if current else None)
+            infos = [i for i in self.get_publishers_info_by_topic(name)
+                     if msgtype is None or i.topic_type == msgtype]
+            if not infos:
+                continue
+            offered = [i.qos_profile for i in infos]
+            if current is None:
+                self._subscribe(name, sorted(i.topic_type for i in infos)[0], offered)
+            elif current[2] and any(p.reliability == ReliabilityPolicy.BEST_EFFORT
+                                    for p in offered):
+                self.destroy_subscription(current[0])  # a reliable one would not match
+                self._subscribe(name, current[1], offered)
 
-    def _subscribe(self, name: str, infos: list[Any]) -> None:
-        msgtype = sorted(i.topic_type for i in infos)[0]
-        infos = [i for i in infos if i.topic_type == msgtype]
+    def _subscribe(self, name: str, msgtype: str, offered: list[Any]) -> None:
         try:
             cls = message_class(msgtype)
-            topic = topic_from_type(name, msgtype, [bag_qos(i.qos_profile) for i in infos],
-                                    str(infos[0].topic_type_hash))
+            message_definition(msgtype)
         except (ImportError, BagError) as error:
             self.get_logger().error(f"not recording {name} [{msgtype}]: {error}")
             self._skipped.add(name)
             return
-        qos = subscription_qos([i.qos_profile for i in infos])
+        qos = subscription_qos(offered)
+        subscription = self.create_subscription(
+            cls, name, lambda data, info: self._on_message(name, msgtype, data, info), qos,
+            raw=True)
+        reliable = qos.reliability == ReliabilityPolicy.RELIABLE
+        self._subs[name] = (subscription, msgtype, reliable)
+        self.get_logger().info(f"subscribed to {name} [{msgtype}] ({qos.reliability.name.lower()}"
+                               f", {qos.durability.name.lower()})")
+
+    def _register(self, name: str, msgtype: str) -> None:
+        """Add the topic to the bag with what its publishers offer (at its first message)."""
+        infos = [i for i in self.get_publishers_info_by_topic(name) if i.topic_type == msgtype]
+        topic = topic_from_type(name, msgtype, [bag_qos(i.qos_profile) for i in infos],
+                                str(infos[0].topic_type_hash) if infos else "")
         with signals_deferred():
             self._writer.add_topic(topic)
-        self._subs[name] = self.create_subscription(
-            cls, name, lambda data, info: self._on_message(name, data, info), qos, raw=True)
-        self.get_logger().info(f"recording {name} [{msgtype}] ({qos.reliability.name.lower()}, "
-                               f"{qos.durability.name.lower()})")
 
-    def _on_message(self, name: str, data: bytes, info: dict[str, Any]) -> None:
+    def _on_message(self, name: str, msgtype: str, data: bytes, info: dict[str, Any]) -> None:
         now = self.get_clock().now().nanoseconds
+        if not self._writer.has_topic(name):
+            self._register(name, msgtype)
         with signals_deferred():
             self._writer.write(name, data, now, info.get("source_timestamp") or None,
                                info.get("publication_sequence_number") or 0)
