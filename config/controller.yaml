@@ -46,7 +46,7 @@ controller:
     # figure-eight half-width and half-height (lobe radius) / circle radius (first value) (ours). [double[]] unit: m; > 0.0
     reference_size: [2.0, 1.0]
     # time for one loop of the reference (ours). [double] unit: s; > 0.0
-    reference_period: 60.0
+    reference_period: 40.0
     # robot: the reference starts at the pose the collection phase ends in; origin: as defined. [string] unit: -; one of robot|origin
     reference_anchor: robot
     # tau_v of the NMPC model (nmpc only: assumed known). [double] unit: s; > 0.0

@@ -26,7 +26,8 @@ def test_periodic_heading_is_continuous_across_loops():
 def test_figure_eight_heading_has_no_jumps():
     ref = figure_eight()
     theta = ref.poses(np.arange(0.0, 120.0, 0.05))[:, 2]
-    assert np.max(np.abs(np.diff(theta))) < 0.02
+    # |omega| <= 0.5 rad/s on the default figure-eight: at most 0.025 rad a 0.05 s step.
+    assert np.max(np.abs(np.diff(theta))) < 0.03
 
 
 def test_waypoints_heading_from_tangent_and_hold_at_end():

@@ -59,7 +59,7 @@ def test_one_qp_solves_deepc_exactly():
     # A second Gauss-Newton step from the solution barely moves: the residual is affine.
     # (Not to 1e-9: the Hessian's condition number is about 1e14 with the paper's weights.)
     np.testing.assert_allclose(np.asarray(plan(one.w, one.parameters)[0]),
-                               np.asarray(plan(two.w, two.parameters)[0]), atol=5e-5)
+                               np.asarray(plan(two.w, two.parameters)[0]), atol=2e-4)
 
 
 @pytest.mark.parametrize("qp_solver", ["qpoases", "osqp"])

@@ -84,7 +84,7 @@ class ControllerSettings:
     reference_size: list = _spec([2.0, 1.0], "m", "figure-eight half-width and half-height "
                                  "(lobe radius) / circle radius (first value) (ours)",
                                  low=0.0, length=2, low_open=True)
-    reference_period: float = _spec(60.0, "s", "time for one loop of the reference (ours)",
+    reference_period: float = _spec(40.0, "s", "time for one loop of the reference (ours)",
                                     low=0.0, low_open=True)
     reference_anchor: str = _spec("robot", "-", "robot: the reference starts at the pose the "
                                   "collection phase ends in; origin: as defined",

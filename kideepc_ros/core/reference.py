@@ -104,18 +104,18 @@ def _closed_curve(period: float, samples: int, x_of, y_of) -> TimedPath:
     return TimedPath(times, xy, heading, periodic=True)
 
 
-def figure_eight(half_width: float = 2.0, half_height: float = 1.0, period: float = 60.0,
+def figure_eight(half_width: float = 2.0, half_height: float = 1.0, period: float = 40.0,
                  samples: int = 4000) -> TimedPath:
     """Lissajous figure-eight ``x = a sin(wt)``, ``y = b sin(2 wt)`` with ``w = 2 pi / period``.
 
-    Defaults (a = 2 m, b = 1 m, 60 s a loop) keep v in [0.14, 0.30] m/s and |omega| below
-    0.34 rad/s, inside the paper's state bounds v in [0, 1], omega in [-1, 1].
+    Defaults (a = 2 m, b = 1 m, 40 s a loop, 4 m x 2 m overall) keep v in [0.21, 0.44] m/s
+    and |omega| below 0.50 rad/s, inside the paper's bounds v in [0, 1], omega in [-1, 1].
     """
     return _closed_curve(period, samples, lambda p: half_width * np.sin(p),
                          lambda p: half_height * np.sin(2.0 * p))
 
 
-def circle(radius: float = 2.0, period: float = 60.0, samples: int = 4000) -> TimedPath:
+def circle(radius: float = 2.0, period: float = 40.0, samples: int = 4000) -> TimedPath:
     """Counter-clockwise circle of ``radius`` (m) through the origin, one loop a ``period``."""
     return _closed_curve(period, samples, lambda p: radius * np.sin(p),
                          lambda p: radius * (1.0 - np.cos(p)))
