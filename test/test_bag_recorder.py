@@ -19,7 +19,7 @@ from rclpy.duration import Duration
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
 from rosbags.highlevel import AnyReader
-from std_msgs.msg import String
+from std_msgs.msg import Int32, String
 
 from kideepc_ros.bag import BagError, check_bag, jazzy_typestore, read_messages
 from kideepc_ros.cli import main
@@ -48,14 +48,16 @@ def _messages(i: int) -> dict[str, Any]:
         KeyValue(key=k, value=v) for k, v in TickRecord(stamp=0.05 * i, tracking_step=i,
                                                         x=float(i)).to_values()])
     return {"/odom": odom, "/cmd_vel": cmd, "/controller/reference_path": path,
-            "/diagnostics": DiagnosticArray(status=[status]), "/chatter": String(data=f"hi {i}")}
+            "/diagnostics": DiagnosticArray(status=[status]), "/chatter": String(data=f"hi {i}"),
+            "/counter": Int32(data=i)}
 
 
 def test_recorded_bag_matches_what_was_sent(ros: RosSession, tmp_path: Path) -> None:  # noqa: F811
     bag = tmp_path / "run" / "bag"
-    ros.start("recorder", f"output:={bag}", "topics:=['/chatter:std_msgs/msg/String']")
+    recorder = ros.start("recorder", f"output:={bag}",
+                         "topics:=['/chatter:std_msgs/msg/String', '/counter']")
     types = {"/odom": Odometry, "/cmd_vel": Twist, "/controller/reference_path": PathMsg,
-             "/diagnostics": DiagnosticArray, "/chatter": String}
+             "/diagnostics": DiagnosticArray, "/chatter": String, "/counter": Int32}
     best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
     publishers = {name: ros.node.create_publisher(kind, name, best_effort if name == "/chatter"
                                                   else QoSProfile(depth=100))
@@ -70,19 +72,21 @@ def test_recorded_bag_matches_what_was_sent(ros: RosSession, tmp_path: Path) -> 
     for name, publisher in publishers.items():
         if name != "/chatter":
             assert publisher.wait_for_all_acked(Duration(seconds=5)), name
-    assert ros.stop("recorder") == 0, ros.log("recorder")
+    os.killpg(recorder.pid, signal.SIGTERM)  # SIGTERM as from a supervisor; SIGINT in demos
+    assert recorder.wait(timeout=30) == 0, ros.log("recorder")
 
     with AnyReader([bag]) as reader:  # rosbags: metadata.yaml + embedded definitions
         connections = {c.topic: c for c in reader.connections}
         got = {name: [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages([c])]
                for name, c in connections.items()}
     assert set(connections) == set(types)
-    for name in ("/odom", "/cmd_vel", "/controller/reference_path", "/diagnostics"):
+    for name in ("/odom", "/cmd_vel", "/controller/reference_path", "/diagnostics", "/counter"):
         assert connections[name].msgcount == COUNT == len(got[name]), name
         assert connections[name].digest == jazzy_typestore().hash_rihs01(connections[name].msgtype)
     assert [(m.header.stamp.sec, m.header.stamp.nanosec, m.pose.pose.position.x)
             for m in got["/odom"]] == [(1000 + i, 7 * i, float(i)) for i in range(COUNT)]
     assert [m.angular.z for m in got["/cmd_vel"]] == [-0.02 * i for i in range(COUNT)]
+    assert [m.data for m in got["/counter"]] == list(range(COUNT))  # type found by discovery
     assert [[p.pose.position.x for p in m.poses] for m in got["/controller/reference_path"]] == [
         [float(i + k) for k in range(3)] for i in range(COUNT)]
     records = [TickRecord.from_values([(kv.key, kv.value) for kv in m.status[0].values])
