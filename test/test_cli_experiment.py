@@ -1,0 +1,77 @@
+"""`kideepc experiment` and `kideepc bench` from the command line (no ROS)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from kideepc_ros.cli import main
+
+METRIC_KEYS = {"method", "steps", "mean_error_m", "rms_error_m", "max_error_m",
+               "solver_failures", "mean_abs_du", "solve_ms"}
+
+
+def test_experiment_all_writes_metrics_plots_and_comparison(tmp_path):
+    out = tmp_path / "exp"
+    assert main(["experiment", "--method", "all", "--steps", "60", "--out", str(out),
+                 "--no-progress"]) == 0
+    for method in ("kideepc", "deepc", "nmpc"):
+        metrics = json.loads((out / method / "metrics.json").read_text())
+        assert METRIC_KEYS <= set(metrics)
+        assert metrics["method"] == method and metrics["steps"] == 60
+        assert set(metrics["solve_ms"]) == {"median", "p99", "max"}
+        for figure in ("fig1_tracking.png", "fig2_inputs.png"):
+            assert (out / method / figure).stat().st_size > 10_000
+        log = np.load(out / method / "log.npz")
+        assert log["state"].shape == (60, 5)
+    table = (out / "comparison.md").read_text()
+    assert "paper: KiDeePC" in table and "0.435" in table and "404" in table
+    kideepc = json.loads((out / "kideepc" / "metrics.json").read_text())
+    assert kideepc["solver_failures"] == 0 and kideepc["mean_error_m"] < 0.01
+
+
+def test_experiment_follows_timed_waypoints(tmp_path):
+    csv = tmp_path / "path.csv"
+    t = np.arange(0.0, 30.0, 0.5)
+    rows = np.column_stack([t, 0.2 * t, 0.5 * np.sin(0.2 * t)])
+    np.savetxt(csv, rows, delimiter=",", header="t,x,y")
+    out = tmp_path / "wp"
+    assert main(["experiment", "--method", "kideepc", "--steps", "80", "--reference", str(csv),
+                 "--out", str(out), "--no-progress"]) == 0
+    log = np.load(out / "kideepc" / "log.npz")
+    # Waypoints are in the odom frame: not re-anchored at the robot.
+    np.testing.assert_allclose(log["reference"][0, :2], [0.0, 0.0], atol=1e-9)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--steps", "0"], "--steps must be >= 1"),
+    (["--reference", "/nonexistent.csv"], "cannot read waypoints"),
+])
+def test_experiment_refuses_bad_input(tmp_path, capsys, args, message):
+    assert main(["experiment", "--method", "kideepc", "--out", str(tmp_path), "--no-progress",
+                 *args]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_experiment_reports_invalid_config(tmp_path, capsys):
+    config = tmp_path / "controller.yaml"
+    config.write_text("controller:\n  ros__parameters:\n    horizon: 0\n")
+    assert main(["experiment", "--config", str(config), "--out", str(tmp_path),
+                 "--no-progress"]) == 2
+    assert "'horizon' must be >= 1" in capsys.readouterr().err
+
+
+def test_bench_reports_every_pair_and_ratio(tmp_path):
+    out = tmp_path / "bench"
+    assert main(["bench", "--steps", "15", "--methods", "nmpc", "--solvers", "rti/daqp",
+                 "ipopt", "--out", str(out), "--no-progress"]) == 0
+    report = json.loads((out / "bench.json").read_text())
+    assert report["machine"]["cores"] >= 1 and report["machine"]["casadi"]
+    pairs = [(r["method"], r["solver"]) for r in report["runs"]]
+    assert pairs == [("nmpc", "rti/daqp"), ("nmpc", "ipopt")]
+    rti = report["runs"][0]
+    for key in ("solve_ms", "qp_ms", "work_ms"):
+        assert set(rti[key]) == {"median", "p99", "max"}
+    assert rti["vs_ipopt"]["work_median_speedup"] > 0
+    assert rti["solver_failures"] == 0
+    assert (out / "bench.md").read_text().count("| nmpc |") == 2
