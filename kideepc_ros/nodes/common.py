@@ -20,6 +20,9 @@ from rclpy.signals import SignalHandlerOptions
 
 from ..core.config import ConfigError, config_dir, field_specs, from_mapping, read_params_file
 
+SIGNAL_POLL_PERIOD = 0.1
+"""Longest wall time (s) the executor waits before a pending SIGINT/SIGTERM is handled."""
+
 _ROS_TYPES = {"str": ParameterType.PARAMETER_STRING, "int": ParameterType.PARAMETER_INTEGER,
               "float": ParameterType.PARAMETER_DOUBLE,
               "list": ParameterType.PARAMETER_DOUBLE_ARRAY}
@@ -84,7 +87,12 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     code = 0
     try:
         node = factory()
-        rclpy.spin(node)
+        # Bounded waits: a Python signal handler only runs when the wait returns, and a node
+        # whose only timer runs on a stopped /clock would otherwise never see the signal.
+        executor = rclpy.get_global_executor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
     except KeyboardInterrupt:
         pass
     except ConfigError as error:
