@@ -12,7 +12,9 @@ Topics:
     :class:`~kideepc_ros.tick_record.TickRecord`).
 
 Ticks come from a timer of period Ts on the node's clock. ``clock_mode: wall``: each tick
-uses the newest odometry and records its age. ``clock_mode: sim`` (ROS time from ``/clock``;
+uses the newest odometry and records its age; a tick whose odometry is not the one after the
+previous tick's (stamps Ts apart within Ts/2: repeated or skipped, e.g. after a late tick)
+counts a stamp mismatch. ``clock_mode: sim`` (ROS time from ``/clock``;
 ``use_sim_time`` is switched on if not given): a tick at time t uses the odometry stamped t
 (within Ts/2); if that has not arrived yet the tick waits for it (at most
 :data:`SIM_ODOM_WAIT` wall seconds) and a tick served with another stamp counts a mismatch.
@@ -81,6 +83,7 @@ class ControllerNode(Node):
         self._odom: OdomSample | None = None
         self._had_odom = False
         self._in_gap = False
+        self._used_odom_ns: int | None = None  # stamp of the odometry the last tick used
         self._last_tick_ns: int | None = None
         self._pending_ns: int | None = None
         self.ticks = 0
@@ -95,6 +98,7 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", 10)
         self.predicted_pub = self.create_publisher(Path, "~/predicted_path", 10)
         self.reference_pub = self.create_publisher(Path, "~/reference_path", 10)
+        self._predicted_msg, self._reference_msg = messages.PathBuffer(), messages.PathBuffer()
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 100)
         self.create_subscription(Odometry, "odom", self._on_odom, 10)
         self.create_subscription(Path, "~/reference", self._on_reference, 10)
@@ -114,8 +118,17 @@ class ControllerNode(Node):
         self._odom = OdomSample(stamp_ns, state, bool(np.all(np.isfinite(state))))
         if not self.sim_clock:
             return
-        if self._pending_ns is not None and stamp_ns >= self._pending_ns - self._step_ns // 2:
-            self._serve_pending()
+        half = self._step_ns // 2
+        if self._pending_ns is not None and abs(stamp_ns - self._pending_ns) <= half:
+            self._serve_pending()  # the odometry the waiting tick needs
+        elif self._pending_ns is not None and stamp_ns > self._pending_ns + half:
+            # The sim stepped past the waiting tick (its odometry was never received): that
+            # step is lost; serve the step this odometry belongs to.
+            self._guard.cancel()
+            self.get_logger().warn(f"no odometry for the tick at {self._pending_ns * 1e-9:.3f} s;"
+                                   f" serving {stamp_ns * 1e-9:.3f} s instead")
+            self._pending_ns = None
+            self._tick(stamp_ns, self._now_ns() - stamp_ns)
         elif self._pending_ns is None and self._last_tick_ns is None:
             self._tick(stamp_ns, 0)  # first odometry: serve its step without waiting a period
 
@@ -167,20 +180,24 @@ class ControllerNode(Node):
             self._serve_pending()
 
     def _odometry_problem(self, tick_ns: int, record: TickRecord) -> tuple[str, bool]:
-        """Why the odometry cannot be used ('' if it can) and whether its stamp mismatches."""
+        """Why the odometry cannot be used ('' if it can) and, if it can, whether it is not
+        the odometry of this step (a stamp mismatch)."""
         odom = self._odom
         if odom is None:
             return "no odometry yet", False
         age = (tick_ns - odom.stamp_ns) * 1e-9
         record.odom_stamp = odom.stamp_ns * 1e-9
         record.odom_age_ms = 1e3 * age
-        mismatch = self.sim_clock and abs(tick_ns - odom.stamp_ns) > self._step_ns // 2
         if not odom.finite:
-            return "odometry is not finite", mismatch
+            return "odometry is not finite", False
         if age > self.settings.odom_timeout:
             return (f"odometry is {age:.3f} s old (odom_timeout "
-                    f"{self.settings.odom_timeout} s)", mismatch)
-        return "", mismatch
+                    f"{self.settings.odom_timeout} s)", False)
+        half = self._step_ns // 2
+        if self.sim_clock:
+            return "", abs(tick_ns - odom.stamp_ns) > half
+        return "", (self._used_odom_ns is not None
+                    and abs(odom.stamp_ns - self._used_odom_ns - self._step_ns) > half)
 
     def _tick(self, tick_ns: int, jitter_ns: int) -> None:
         """One control step at ROS time ``tick_ns``: odometry -> core step -> publish."""
@@ -201,8 +218,10 @@ class ControllerNode(Node):
                 if not self._in_gap:
                     self.core.mark_gap()
                     self._in_gap = True
+            self._used_odom_ns = None
         else:
             self._had_odom, self._in_gap = True, False
+            self._used_odom_ns = self._odom.stamp_ns
             state = self.core.unwrap(self._odom.state)
             result = self.core.step(state)
             u = result.u
@@ -265,8 +284,9 @@ class ControllerNode(Node):
                 notes.append((DiagnosticStatus.WARN, f"solve failed ({result.status}): "
                               "shifted previous plan"))
         if mismatch:
+            expected = "the tick time" if self.sim_clock else "the previous one + Ts"
             notes.append((DiagnosticStatus.WARN, f"odometry stamp {record.odom_stamp:.3f} s "
-                          f"!= tick time {record.stamp:.3f} s"))
+                          f"is not {expected} (tick at {record.stamp:.3f} s)"))
         if late:
             notes.append((DiagnosticStatus.WARN, f"tick work {record.work_ms:.1f} ms > "
                           f"period {1e3 * self.settings.sample_time:.0f} ms"))
@@ -281,11 +301,11 @@ class ControllerNode(Node):
     # ------------------------------------------------------------------------- outputs
     def _publish_paths(self, tick_ns: int, result: StepResult) -> None:
         if result.predicted_poses is not None and self.predicted_pub.get_subscription_count():
-            self.predicted_pub.publish(messages.path(result.predicted_poses, tick_ns,
-                                                     self._step_ns))
+            self.predicted_pub.publish(self._predicted_msg.fill(result.predicted_poses, tick_ns,
+                                                                self._step_ns))
         if result.reference_window is not None and self.reference_pub.get_subscription_count():
             poses = np.vstack([result.reference_pose, result.reference_window])
-            self.reference_pub.publish(messages.path(poses, tick_ns, self._step_ns))
+            self.reference_pub.publish(self._reference_msg.fill(poses, tick_ns, self._step_ns))
 
     def _publish_diagnostics(self, tick_ns: int, record: TickRecord, level: bytes,
                              message: str) -> None:

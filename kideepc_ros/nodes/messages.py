@@ -87,18 +87,36 @@ def twist_command(msg: Twist) -> np.ndarray:
 
 def path(poses: np.ndarray, stamp_ns: int, step_ns: int) -> Path:
     """``nav_msgs/Path`` in frame ``odom`` of poses (n, 3); pose k stamped ``stamp + k step``."""
-    msg = Path()
-    msg.header.stamp = time_msg(stamp_ns)
-    msg.header.frame_id = ODOM_FRAME
-    for k, (x, y, theta) in enumerate(np.asarray(poses, dtype=float)):
-        pose = PoseStamped()
-        pose.header.stamp = time_msg(stamp_ns + k * step_ns)
-        pose.header.frame_id = ODOM_FRAME
-        pose.pose.position.x = float(x)
-        pose.pose.position.y = float(y)
-        pose.pose.orientation = yaw_quaternion(float(theta))
-        msg.poses.append(pose)
-    return msg
+    return PathBuffer().fill(poses, stamp_ns, step_ns)
+
+
+class PathBuffer:
+    """A reusable ``nav_msgs/Path`` in frame ``odom``: refilling it in place costs about a tenth
+    of building a new one (message construction dominates in rclpy), which matters at 20 Hz."""
+
+    def __init__(self) -> None:
+        self.msg = Path()
+        self.msg.header.frame_id = ODOM_FRAME
+
+    def fill(self, poses: np.ndarray, stamp_ns: int, step_ns: int) -> Path:
+        """The path of poses (n, 3), pose k stamped ``stamp + k step``; valid until the next
+        call (publish it before refilling)."""
+        poses = np.asarray(poses, dtype=float)
+        while len(self.msg.poses) < len(poses):
+            pose = PoseStamped()
+            pose.header.frame_id = ODOM_FRAME
+            self.msg.poses.append(pose)
+        del self.msg.poses[len(poses):]
+        self.msg.header.stamp = time_msg(stamp_ns)
+        xs, ys = poses[:, 0].tolist(), poses[:, 1].tolist()
+        zs, ws = np.sin(0.5 * poses[:, 2]).tolist(), np.cos(0.5 * poses[:, 2]).tolist()
+        for k, pose in enumerate(self.msg.poses):
+            stamp = pose.header.stamp
+            stamp.sec, stamp.nanosec = divmod(stamp_ns + k * step_ns, 1_000_000_000)
+            position, orientation = pose.pose.position, pose.pose.orientation
+            position.x, position.y = xs[k], ys[k]
+            orientation.z, orientation.w = zs[k], ws[k]
+        return self.msg
 
 
 def path_waypoints(msg: Path) -> tuple[np.ndarray, np.ndarray]:

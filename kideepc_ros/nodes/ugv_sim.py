@@ -129,9 +129,11 @@ class UgvSimNode(Node):
     def _supervise(self) -> None:
         waited = time.monotonic() - self._wait_start
         if not self._started:
-            if self._controller_matched() or waited > self.settings.step_timeout:
-                if not self._controller_matched():
-                    self.get_logger().warn("no controller after step_timeout: stepping anyway")
+            matched = self._controller_matched()
+            if matched or waited > self.settings.step_timeout:
+                self.get_logger().info(
+                    f"controller matched after {waited:.2f} s: stepping" if matched else
+                    f"no controller after step_timeout ({waited:.2f} s): stepping anyway")
                 self._started = True
                 self._publish_step()
             elif time.monotonic() - self._last_clock > CLOCK_REPUBLISH:
