@@ -1,0 +1,116 @@
+"""Following a run from outside: the controller's per-tick records from ``/diagnostics``.
+
+Used by ``kideepc demo``: joins the run's domain with a context of its own, so the caller's
+ROS setup (if any) is untouched.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from collections.abc import Callable
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerOptions
+
+from ..core.metrics import euclidean_errors
+from ..tick_record import STATUS_NAME, TickRecord
+
+PROGRESS_PERIOD = 5.0
+"""Wall seconds between two progress lines."""
+
+
+class TickFollower:
+    """A node in domain ``domain_id`` (localhost discovery) collecting :class:`TickRecord`."""
+
+    def __init__(self, domain_id: int) -> None:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node("kideepc_demo", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.records: list[TickRecord] = []
+        self.error = ""
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
+                                      QoSProfile(depth=1000))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == STATUS_NAME:
+                self.records.append(TickRecord.from_values(
+                    [(kv.key, kv.value) for kv in status.values]))
+
+    def _dead_child(self, children: dict[str, subprocess.Popen]) -> str:
+        for name, process in children.items():
+            if process.poll() is not None:
+                return f"{name} exited with {process.returncode} (see its log)"
+        return ""
+
+    def wait(self, predicate: Callable[[], bool], timeout: float,
+             children: dict[str, subprocess.Popen]) -> bool:
+        """Spin until ``predicate()`` (True), ``timeout`` wall seconds or a child exits."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.error = self._dead_child(children)
+            if self.error:
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def follow(self, duration: float, sample_time: float,
+               children: dict[str, subprocess.Popen], stall_timeout: float) -> bool:
+        """Spin until the ticks cover ``duration`` s of ROS time from the first tick that used
+        odometry; False (and :attr:`error`) on a child exit or no progress for
+        ``stall_timeout`` wall seconds."""
+        seen = 0
+        begin: float | None = None
+        last_progress = last_print = time.monotonic()
+        while True:
+            self.executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            for record in self.records[seen:]:
+                if record.phase != "stopped":
+                    last_progress = now
+                    if begin is None:
+                        begin = record.stamp
+            seen = len(self.records)
+            if begin is not None and self.records[-1].stamp >= (
+                    begin + duration - 1.5 * sample_time):
+                return True
+            self.error = self._dead_child(children)
+            if not self.error and now - last_progress > stall_timeout:
+                self.error = f"no tick with odometry for {stall_timeout:g} s"
+            if self.error:
+                return False
+            if now - last_print >= PROGRESS_PERIOD and self.records:
+                last_print = now
+                print(_progress(self.records[-1], begin), flush=True)
+
+    def close(self) -> None:
+        """Leave the domain."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def _progress(record: TickRecord, begin: float | None) -> str:
+    elapsed = record.stamp - begin if begin is not None else 0.0
+    line = f"  t = {elapsed:7.2f} s  {record.phase:<10}"
+    if record.phase == "tracking":
+        error = float(euclidean_errors(np.array([[record.x, record.y]]),
+                                       np.array([[record.ref_x, record.ref_y]]))[0])
+        line += (f" step {record.tracking_step:5d}  error {error:.4f} m  solve "
+                 f"{record.solve_ms:.1f} ms  failures {record.failures}")
+    line += f"  deadline misses {record.deadline_misses}"
+    return line

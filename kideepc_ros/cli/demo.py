@@ -1,0 +1,254 @@
+"""``kideepc demo``: the ROS system end to end in a ROS domain of its own.
+
+Starts ``recorder`` (when installed), ``controller`` and ``ugv_sim`` as child processes in a
+leased, localhost-only domain, follows the controller's per-tick diagnostics from this process,
+stops the children when the run has lasted ``--duration`` seconds of ROS time (controller
+first, so the robot gets the zero command, then recorder, then sim), and writes ``DIR/demo.json``
+with the figures of :mod:`kideepc_ros.core.metrics` computed from the received tick records.
+Logs go to ``DIR/logs``, the bag to ``DIR/bag``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import processes
+from ..core import metrics
+from ..core.config import (
+    ConfigError,
+    ControllerSettings,
+    load_controller_settings,
+    read_params_file,
+)
+from ..domain import lease_domain
+from ..tick_record import TickRecord
+from ._follow import TickFollower
+
+START_TIMEOUT = 120.0
+"""Wall seconds allowed for the controller to build its solver and appear."""
+STALL_TIMEOUT = 60.0
+"""Wall seconds without a new tick that uses odometry before the demo gives up."""
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``demo``."""
+    parser = subparsers.add_parser(
+        "demo", help="run ugv_sim + controller (+ recorder) in an isolated ROS domain and "
+        "report", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--method", choices=("kideepc", "deepc", "nmpc"),
+                        help="override 'method' (default: the config's, kideepc)")
+    parser.add_argument("--duration", type=float, metavar="S",
+                        help="ROS seconds from the first tick with odometry, collection "
+                        "included (default: data_length Ts + reference_period = 67.5 s: the "
+                        "collection then one figure-eight loop)")
+    parser.add_argument("--clock", choices=("sim", "wall"), default="sim",
+                        help="sim: lock-stepped, deterministic, faster than real time "
+                        "(default); wall: both nodes at 20 Hz in real time")
+    parser.add_argument("--config", type=Path, metavar="FILE",
+                        help="ROS params file with 'controller:' and/or 'ugv_sim:' sections "
+                        "(default: the packaged config/*.yaml)")
+    parser.add_argument("--out", type=Path, metavar="DIR",
+                        help="output directory (default: runs/demo-<timestamp>)")
+    parser.add_argument("--no-record", action="store_true", help="do not start the recorder")
+    parser.set_defaults(func=run)
+
+
+def _settings(args: argparse.Namespace) -> ControllerSettings:
+    overrides: dict[str, Any] = {"clock_mode": args.clock}
+    if args.method:
+        overrides["method"] = args.method
+    path = None
+    if args.config is not None:
+        try:
+            read_params_file(args.config, "controller")
+            path = args.config
+        except ConfigError:
+            read_params_file(args.config, "ugv_sim")  # neither section: let it raise
+    return load_controller_settings(path, overrides)
+
+
+def _commands(args: argparse.Namespace, settings: ControllerSettings,
+              out: Path) -> dict[str, list[str]]:
+    common = ["--params-file", str(args.config.resolve())] if args.config else []
+    controller = [*common, "-p", f"method:={settings.method}", "-p", f"clock_mode:={args.clock}"]
+    sim = [*common, "-p", f"clock_mode:={args.clock}"]
+    if args.clock == "sim":
+        controller += ["-p", "use_sim_time:=true"]
+    commands = {"controller": processes.node_command("controller", controller),
+                "ugv_sim": processes.node_command("ugv_sim", sim)}
+    if not args.no_record and importlib.util.find_spec("kideepc_ros.nodes.recorder"):
+        commands["recorder"] = processes.node_command(
+            "recorder", ["-p", f"output:={(out / 'bag').resolve()}"])
+    return commands
+
+
+def _raise_interrupt(signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the demo; 0 when the run completed and every child exited with 0."""
+    try:
+        settings = _settings(args)
+    except ConfigError as error:
+        print(f"kideepc demo: {error}", file=sys.stderr)
+        return 2
+    duration = args.duration or settings.data_length * settings.sample_time \
+        + settings.reference_period
+    if duration <= 0.0 or not math.isfinite(duration):
+        print("kideepc demo: --duration must be > 0", file=sys.stderr)
+        return 2
+    out = args.out or Path(time.strftime("runs/demo-%Y%m%d-%H%M%S"))
+    if out.exists() and any(out.iterdir()):
+        print(f"kideepc demo: {out} exists and is not empty; choose another --out",
+              file=sys.stderr)
+        return 2
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    commands = _commands(args, settings, out)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        with lease_domain() as lease:
+            outcome = _run_children(commands, lease.domain_id, settings, duration, out)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    report = _report(settings, args.clock, duration, out, lease.domain_id, outcome)
+    (out / "demo.json").write_text(json.dumps(_json_safe(report), indent=2) + "\n")
+    print(_table(report))
+    if outcome["interrupted"]:
+        return 130
+    return 0 if report["completed"] and not any(report["exit_codes"].values()) else 1
+
+
+def _run_children(commands: dict[str, list[str]], domain_id: int, settings: ControllerSettings,
+                  duration: float, out: Path) -> dict[str, Any]:
+    """Start the children, follow the ticks until ``duration``, stop them; what happened."""
+    env = processes.isolated_env(domain_id)
+    children: dict[str, subprocess.Popen] = {}
+    follower = TickFollower(domain_id)
+    outcome: dict[str, Any] = {"interrupted": False, "completed": False, "error": "",
+                               "exit_codes": {}, "records": follower.records}
+    start = time.monotonic()
+    try:
+        def launch(name: str) -> None:
+            print(f"starting {name} (log {out / 'logs' / (name + '.log')})", flush=True)
+            children[name] = processes.start(commands[name], env,
+                                             out / "logs" / f"{name}.log")
+
+        if "recorder" in commands:
+            launch("recorder")
+        launch("controller")
+        # The controller's endpoints appear once its solver is built; the recorder subscribes
+        # to them before the sim (and so the run) starts.
+        if not follower.wait(lambda: follower.node.count_publishers("/diagnostics") > 0,
+                             START_TIMEOUT, children):
+            outcome["error"] = follower.error or "the controller did not come up"
+            return outcome
+        if "recorder" in commands and not follower.wait(
+                lambda: follower.node.count_subscribers("/diagnostics") >= 2
+                and follower.node.count_subscribers("cmd_vel") >= 1, 10.0, children):
+            print("warning: the recorder has not subscribed to the controller's topics",
+                  file=sys.stderr)
+        launch("ugv_sim")
+        outcome["completed"] = follower.follow(duration, settings.sample_time, children,
+                                               STALL_TIMEOUT)
+        outcome["error"] = follower.error
+    except KeyboardInterrupt:
+        outcome["interrupted"] = True
+        outcome["error"] = "interrupted"
+    finally:
+        for name in ("controller", "recorder", "ugv_sim"):
+            if name in children:
+                outcome["exit_codes"][name] = processes.stop(children[name])
+        follower.close()
+        processes.clean_shared_memory()
+        outcome["wall_time_s"] = time.monotonic() - start
+    return outcome
+
+
+def _report(settings: ControllerSettings, clock: str, duration: float, out: Path,
+            domain_id: int, outcome: dict[str, Any]) -> dict[str, Any]:
+    """The figures of ``demo.json``, all from core.metrics over the received tick records."""
+    records: list[TickRecord] = outcome["records"]
+    active = [r for r in records if r.phase != "stopped"]
+    end = active[0].stamp + duration - 0.5 * settings.sample_time if active else math.inf
+    run = [r for r in records if r.stamp < end]
+    tracking = [r for r in run if r.phase == "tracking"]
+
+    def column(rows: list[TickRecord], *names: str) -> np.ndarray:
+        return np.array([[getattr(r, n) for n in names] for r in rows], dtype=float).reshape(
+            len(rows), len(names))
+
+    summary = metrics.summarize(
+        settings.method, column(tracking, "x", "y"), column(tracking, "ref_x", "ref_y"),
+        column(tracking, "u_v", "u_omega"),
+        np.array([r.solved and not r.success for r in tracking], dtype=bool),
+        column(tracking, "solve_ms")[:, 0] * 1e-3)
+    last = run[-1] if run else TickRecord()
+    expected = round((run[-1].stamp - run[0].stamp) / settings.sample_time) + 1 if run else 0
+    bag = out / "bag"
+    return {
+        "method": settings.method, "solver": settings.solver, "clock": clock,
+        "duration_s": duration, "completed": outcome["completed"], "error": outcome["error"],
+        "domain_id": domain_id, "wall_time_s": outcome.get("wall_time_s", math.nan),
+        "ticks": len(run), "ticks_expected": expected, "tracking_ticks": len(tracking),
+        "mean_error_m": summary["mean_error_m"], "metrics": summary,
+        "failures": last.failures, "solve_ms": summary["solve_ms"],
+        "work_ms": metrics.timing_ms(column(tracking, "work_ms")[:, 0] * 1e-3),
+        "work_ms_all_ticks": metrics.timing_ms(column(run, "work_ms")[:, 0] * 1e-3),
+        "jitter_ms": metrics.timing_ms(column(run, "jitter_ms")[:, 0] * 1e-3),
+        "deadline_misses": last.deadline_misses, "stamp_mismatches": last.stamp_mismatches,
+        "stale_odom": last.stale_odom, "pe_rank": [last.pe_rank, last.pe_required],
+        "exit_codes": outcome["exit_codes"],
+        "bag": str(bag) if bag.exists() else None, "logs": str(out / "logs"),
+    }
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def _table(report: dict[str, Any]) -> str:
+    def ms(timing: dict[str, float]) -> str:
+        return f"median {timing['median']:.2f} ms, p99 {timing['p99']:.2f} ms, " \
+               f"max {timing['max']:.2f} ms"
+
+    m = report["metrics"]
+    codes = ", ".join(f"{k} {v}" for k, v in report["exit_codes"].items())
+    lines = [
+        f"kideepc demo: {report['method']} ({report['solver']}), {report['clock']} clock, "
+        f"{report['duration_s']:g} s of ROS time in {report['wall_time_s']:.1f} s wall "
+        f"(domain {report['domain_id']})",
+        f"  mean error        {m['mean_error_m']:.4f} m (rms {m['rms_error_m']:.4f}, max "
+        f"{m['max_error_m']:.4f}) over {report['tracking_ticks']} tracking ticks",
+        f"  solver failures   {report['failures']}",
+        f"  solve time        {ms(report['solve_ms'])}",
+        f"  tick work         {ms(report['work_ms'])} (tracking ticks)",
+        f"  deadline misses   {report['deadline_misses']}",
+        f"  stamp mismatches  {report['stamp_mismatches']}",
+        f"  ticks             {report['ticks']} received of {report['ticks_expected']}, "
+        f"{report['stale_odom']} stopped on stale odometry",
+        f"  exit codes        {codes}",
+    ]
+    if report["error"]:
+        lines.append(f"  NOT COMPLETED     {report['error']}")
+    lines.append(f"  report            {Path(report['logs']).parent / 'demo.json'}"
+                 + (f"; bag {report['bag']}" if report["bag"] else ""))
+    return "\n".join(lines)
+

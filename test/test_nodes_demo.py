@@ -1,0 +1,32 @@
+"""``kideepc demo`` end to end, short: sim clock, collection plus a second and a half."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from kideepc_ros import processes
+
+
+def test_demo_sim_clock_short(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    try:
+        result = subprocess.run(
+            [sys.executable, "-m", "kideepc_ros.cli", "demo", "--duration", "9", "--no-record",
+             "--out", str(out)], capture_output=True, text=True, timeout=600, check=False)
+    finally:
+        processes.clean_shared_memory()
+    assert result.returncode == 0, result.stdout + result.stderr
+    report = json.loads((out / "demo.json").read_text())
+    assert report["completed"] and report["clock"] == "sim" and report["method"] == "kideepc"
+    assert report["exit_codes"] == {"controller": 0, "ugv_sim": 0}
+    assert report["ticks"] == report["ticks_expected"] == 180  # 9 s at 20 Hz
+    assert report["tracking_ticks"] == 30
+    assert report["failures"] == 0 and report["stamp_mismatches"] == 0
+    assert 0.0 <= report["mean_error_m"] < 0.05
+    assert report["solve_ms"]["median"] > 0.0
+    for name in ("controller", "ugv_sim"):
+        assert (out / "logs" / f"{name}.log").is_file()
+    assert "mean error" in result.stdout
