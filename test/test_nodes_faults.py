@@ -139,3 +139,15 @@ def test_sigterm_exits_zero_with_a_final_zero_command(ros: RosSession) -> None: 
         assert "Traceback" not in ros.log(name)
     ros.spin_for(0.2)
     assert _is_zero(commands[-1]), "zero Twist on shutdown"
+
+
+def test_sim_clock_controller_exits_while_the_clock_is_stopped(ros: RosSession) -> None:  # noqa: F811
+    """No /clock at all (the sim is gone): the controller waits on ROS time, yet a signal
+    still ends it promptly with exit code 0."""
+    commands = ros.node.create_subscription(Twist, "cmd_vel", lambda _msg: None, 10)
+    ros.start("controller", "clock_mode:=sim", "use_sim_time:=true")
+    ros.wait_matched(commands, alive=("controller",))
+    for sig in (signal.SIGINT,):
+        ros.children["controller"].send_signal(sig)
+    assert ros.children["controller"].wait(30) == 0, ros.log("controller")
+    assert "Traceback" not in ros.log("controller")
