@@ -14,10 +14,12 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
+from rclpy.serialization import deserialize_message, serialize_message
 from ros_fixtures import RosSession, ros_session
 
 from kideepc_ros.core.config import load_controller_settings
-from kideepc_ros.nodes.messages import quaternion_yaw, stamp_seconds
+from kideepc_ros.nodes.messages import path, quaternion_yaw, stamp_seconds
+from kideepc_ros.nodes.path_cdr import PathSerializer
 from kideepc_ros.tick_record import STATUS_NAME, TickRecord
 
 SETTINGS = load_controller_settings()
@@ -164,3 +166,17 @@ def test_reference_from_a_path_message(run: dict[str, Any]) -> None:
     assert np.allclose(np.diff(ys), 0.2 * TS), "timing from the poses' stamps"
     yaw = quaternion_yaw(new.poses[5].pose.orientation)
     assert math.isclose(yaw, math.pi / 2, abs_tol=1e-9), "heading from the tangent"
+
+
+def test_path_serializer_matches_rclpy() -> None:
+    """The raw-published Path bytes decode to the message rclpy would have built."""
+    rng = np.random.default_rng(3)
+    for length in (1, 2, SETTINGS.horizon + 1, 200):
+        serializer = PathSerializer(length)
+        assert serializer.fast, length
+        for _ in range(3):
+            poses = rng.normal(scale=5.0, size=(length, 3))
+            stamp = int(rng.integers(0, 2**31 - 1)) * 1_000_000_000 + int(rng.integers(0, 10**9))
+            data = serializer.serialize(poses, stamp, 50_000_000)
+            assert deserialize_message(data, Path) == path(poses, stamp, 50_000_000)
+            assert len(data) == len(serialize_message(path(poses, stamp, 50_000_000)))

@@ -46,6 +46,7 @@ from ..core.reference import TimedPath
 from ..tick_record import STATUS_NAME, TickRecord
 from . import messages
 from .common import declare_settings, run_node
+from .path_cdr import PathPublisher
 
 SIM_ODOM_WAIT = 1.0
 """Sim clock: wall seconds a tick waits for the odometry of its step before it runs anyway."""
@@ -98,7 +99,8 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", 10)
         self.predicted_pub = self.create_publisher(Path, "~/predicted_path", 10)
         self.reference_pub = self.create_publisher(Path, "~/reference_path", 10)
-        self._predicted_msg, self._reference_msg = messages.PathBuffer(), messages.PathBuffer()
+        self._predicted_paths = PathPublisher(self.predicted_pub)
+        self._reference_paths = PathPublisher(self.reference_pub)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 100)
         self.create_subscription(Odometry, "odom", self._on_odom, 10)
         self.create_subscription(Path, "~/reference", self._on_reference, 10)
@@ -301,11 +303,10 @@ class ControllerNode(Node):
     # ------------------------------------------------------------------------- outputs
     def _publish_paths(self, tick_ns: int, result: StepResult) -> None:
         if result.predicted_poses is not None and self.predicted_pub.get_subscription_count():
-            self.predicted_pub.publish(self._predicted_msg.fill(result.predicted_poses, tick_ns,
-                                                                self._step_ns))
+            self._predicted_paths.publish(result.predicted_poses, tick_ns, self._step_ns)
         if result.reference_window is not None and self.reference_pub.get_subscription_count():
             poses = np.vstack([result.reference_pose, result.reference_window])
-            self.reference_pub.publish(self._reference_msg.fill(poses, tick_ns, self._step_ns))
+            self._reference_paths.publish(poses, tick_ns, self._step_ns)
 
     def _publish_diagnostics(self, tick_ns: int, record: TickRecord, level: bytes,
                              message: str) -> None:
