@@ -12,7 +12,7 @@ from kideepc_ros.core.config import load_controller_settings
 
 def test_kideepc_sim_clock_loop_matches_offline(ros: RosSession) -> None:  # noqa: F811
     settings = load_controller_settings()
-    steps = round(settings.reference_period / settings.sample_time)  # one loop: 1200
+    steps = round(settings.reference_period / settings.sample_time)  # one full loop
     # The offline run goes on the other core while the ROS loop runs.
     with multiprocessing.get_context("spawn").Pool(1) as pool:
         offline_job = pool.apply_async(offline_closed_loop, (steps,))

@@ -50,8 +50,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="override 'method' (default: the config's, kideepc)")
     parser.add_argument("--duration", type=float, metavar="S",
                         help="ROS seconds from the first tick with odometry, collection "
-                        "included (default: data_length Ts + reference_period = 67.5 s: the "
-                        "collection then one figure-eight loop)")
+                        "included (default: data_length Ts + reference_period, i.e. the "
+                        "collection then one loop of the reference)")
     parser.add_argument("--clock", choices=("sim", "wall"), default="sim",
                         help="sim: lock-stepped, deterministic, faster than real time "
                         "(default); wall: both nodes at 20 Hz in real time")
