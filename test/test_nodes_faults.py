@@ -151,3 +151,15 @@ def test_sim_clock_controller_exits_while_the_clock_is_stopped(ros: RosSession) 
         ros.children["controller"].send_signal(sig)
     assert ros.children["controller"].wait(30) == 0, ros.log("controller")
     assert "Traceback" not in ros.log("controller")
+
+
+def test_signal_during_construction_still_shuts_down_cleanly(ros: RosSession) -> None:  # noqa: F811
+    """SIGTERM while the solver is being built: the node is completed, then shut down the
+    normal way (zero command sent), exit code 0."""
+    process = ros.start("controller", "clock_mode:=sim")  # logs before building the solver
+    assert ros.spin_until(lambda: "switching use_sim_time on" in ros.log("controller"), 60.0,
+                          ("controller",)), ros.log("controller")
+    process.send_signal(signal.SIGTERM)
+    assert process.wait(30) == 0, ros.log("controller")
+    log = ros.log("controller")
+    assert "zero command sent" in log and "Traceback" not in log, log

@@ -80,13 +80,20 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     before the node is destroyed. A :class:`ConfigError` while constructing ends with
     status 2 and the message on stderr, never a traceback.
     """
+    handled = {signal.SIGINT, signal.SIGTERM}
+    # Signals wait until the node exists: one landing mid-construction would leave a
+    # half-built node that is never destroyed (and a process that may not exit).
+    signal.pthread_sigmask(signal.SIG_BLOCK, handled)
     rclpy.init(args=args if args is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
-    previous = {s: signal.signal(s, _raise_interrupt) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, _raise_interrupt) for s in handled}
     node: Node | None = None
     code = 0
     try:
-        node = factory()
+        try:
+            node = factory()
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, handled)
         # Bounded waits: a Python signal handler only runs when the wait returns, and a node
         # whose only timer runs on a stopped /clock would otherwise never see the signal.
         executor = rclpy.get_global_executor()
