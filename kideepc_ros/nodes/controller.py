@@ -162,6 +162,7 @@ class ControllerNode(Node):
         if self._last_tick_ns is not None and now_ns < self._last_tick_ns - half:
             self.get_logger().warn("ROS time jumped back: restarting the tick sequence")
             self._last_tick_ns, self._pending_ns = None, None
+            self.core.mark_gap()  # the samples before and after do not join up
         if self._last_tick_ns is not None and now_ns <= self._last_tick_ns + half:
             return  # this step was already served (first odometry or a late timer)
         odom = self._odom
