@@ -1,8 +1,12 @@
 """What every node here shares: start-up, signal handling, parameters from the settings specs.
 
 rclpy's own signal handlers race with SIGTERM on this platform (about one exit in five with
-status 1), so nodes are initialised with ``SignalHandlerOptions.NO`` and SIGINT/SIGTERM are
-turned into ``KeyboardInterrupt``, handled once in :func:`run_node`.
+status 1), so nodes are initialised with ``SignalHandlerOptions.NO`` and :func:`run_node`
+handles SIGINT/SIGTERM itself: the handler only records the request, and the spin loop, whose
+waits are bounded, ends at the next return. (Raising ``KeyboardInterrupt`` from the handler
+instead can land inside rclpy's C++ message conversion, where pybind11 turns it into a
+``RuntimeError`` and the node dies with a traceback and status 1; it also interrupted
+callbacks half-way.)
 """
 
 from __future__ import annotations
@@ -21,15 +25,11 @@ from rclpy.signals import SignalHandlerOptions
 from ..core.config import ConfigError, config_dir, field_specs, from_mapping, read_params_file
 
 SIGNAL_POLL_PERIOD = 0.1
-"""Longest wall time (s) the executor waits before a pending SIGINT/SIGTERM is handled."""
+"""Longest wall time (s) the executor waits before a SIGINT/SIGTERM is acted on."""
 
 _ROS_TYPES = {"str": ParameterType.PARAMETER_STRING, "int": ParameterType.PARAMETER_INTEGER,
               "float": ParameterType.PARAMETER_DOUBLE,
               "list": ParameterType.PARAMETER_DOUBLE_ARRAY}
-
-
-def _raise_interrupt(signum: int, _frame: Any) -> None:
-    raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def _constraints(meta: dict[str, Any]) -> str:
@@ -74,31 +74,30 @@ def declare_settings(node: Node, settings_type: type, yaml_name: str) -> Any:
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Create the node, spin until SIGINT/SIGTERM, shut down cleanly; return the exit code.
+    """Create the node, spin until SIGINT/SIGTERM (or a context shutdown), shut down cleanly;
+    return the exit code.
 
     The node may define ``on_shutdown()`` (e.g. publish a zero command, close a bag); it runs
     before the node is destroyed. A :class:`ConfigError` while constructing ends with
     status 2 and the message on stderr, never a traceback.
     """
-    handled = {signal.SIGINT, signal.SIGTERM}
-    # Signals wait until the node exists: one landing mid-construction would leave a
-    # half-built node that is never destroyed (and a process that may not exit).
-    signal.pthread_sigmask(signal.SIG_BLOCK, handled)
+    stop: list[str] = []
+
+    def request_stop(signum: int, _frame: Any) -> None:
+        stop.append(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     rclpy.init(args=args if args is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
-    previous = {s: signal.signal(s, _raise_interrupt) for s in handled}
     node: Node | None = None
     code = 0
     try:
-        try:
-            node = factory()
-        finally:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, handled)
-        # Bounded waits: a Python signal handler only runs when the wait returns, and a node
-        # whose only timer runs on a stopped /clock would otherwise never see the signal.
+        node = factory()
+        # Bounded waits: the stop request is seen within SIGNAL_POLL_PERIOD even when nothing
+        # else wakes the executor (e.g. a timer on a stopped /clock).
         executor = rclpy.get_global_executor()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
     except KeyboardInterrupt:
         pass
@@ -106,9 +105,6 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         print(f"[ERROR] invalid configuration: {error}", file=sys.stderr, flush=True)
         code = 2
     finally:
-        # A second signal during shutdown must not interrupt the clean-up.
-        for s in previous:
-            signal.signal(s, signal.SIG_IGN)
         if node is not None:
             try:
                 if hasattr(node, "on_shutdown"):
@@ -116,4 +112,6 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
             finally:
                 node.destroy_node()
         rclpy.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     return code
