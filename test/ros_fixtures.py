@@ -141,6 +141,14 @@ class RosSession:
         if not self.spin_until(lambda: counter() >= count, timeout, alive):
             pytest.fail(f"{endpoint.topic_name}: not matched within {timeout} s\n{self.logs()}")
 
+    def wait_subscriptions_matched(self, alive: tuple[str, ...] = (),
+                                   skip: tuple[str, ...] = ()) -> None:
+        """Wait until every probe subscription (topics in ``skip`` aside) has a publisher:
+        start the publishing node, call this, then start what sets the run going."""
+        for subscription in self.node.subscriptions:
+            if subscription.topic_name not in skip:
+                self.wait_matched(subscription, alive=alive)
+
     def close(self) -> None:
         """End every child (process groups), the probe and the context; clean shared memory."""
         for process in self.children.values():

@@ -4,6 +4,7 @@ compared with the same core controller and plant run offline on the same config.
 from __future__ import annotations
 
 import multiprocessing
+from collections import Counter
 
 from ros_fixtures import RosSession, offline_closed_loop, ros, tracking_summary  # noqa: F401
 
@@ -17,8 +18,11 @@ def test_kideepc_sim_clock_loop_matches_offline(ros: RosSession) -> None:  # noq
     with multiprocessing.get_context("spawn").Pool(1) as pool:
         offline_job = pool.apply_async(offline_closed_loop, (steps,))
         records = ros.collect_records()
-        ros.start("ugv_sim", "clock_mode:=sim", "step_timeout:=30.0")
+        # The sim starts stepping once it sees the controller: the probe must see the
+        # controller's diagnostics before that, or the first ticks pass unseen.
         ros.start("controller", "clock_mode:=sim", "use_sim_time:=true")
+        ros.wait_subscriptions_matched(alive=("controller",))
+        ros.start("ugv_sim", "clock_mode:=sim", "step_timeout:=30.0")
         done = ros.spin_until(lambda: bool(records) and records[-1][1].tracking_step >= steps,
                               timeout=900.0, alive=("ugv_sim", "controller"))
         assert done, f"the loop did not finish: {len(records)} ticks\n{ros.logs()}"
@@ -29,7 +33,10 @@ def test_kideepc_sim_clock_loop_matches_offline(ros: RosSession) -> None:  # noq
     ticks = [record for _, record in records]
     online = tracking_summary(ticks, "kideepc", steps)
     last = ticks[-1]
-    assert online["steps"] == steps, "diagnostics of some tracking ticks were lost"
+    phases = Counter(r.phase for r in ticks)
+    assert online["steps"] == steps, (
+        f"{online['steps']} of {steps} tracking ticks: phases {dict(phases)}, last {last}\n"
+        f"{ros.logs()}")
     assert [r.tracking_step for r in ticks if r.phase == "tracking"][:steps] == list(range(steps))
     assert not any(r.phase in ("stopped", "resync") for r in ticks)
     assert last.failures == 0 and online["solver_failures"] == 0

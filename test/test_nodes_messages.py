@@ -47,9 +47,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
         # Controller first, and the probe matched with it, so the probe sees every tick
         # (the sim starts stepping as soon as it sees the controller).
         ros.start("controller", "clock_mode:=sim", "use_sim_time:=true")
-        for subscription in ros.node.subscriptions:
-            if subscription.topic_name != "/odom":
-                ros.wait_matched(subscription, alive=("controller",))
+        ros.wait_subscriptions_matched(alive=("controller",), skip=("/odom",))
         ros.start("ugv_sim", "clock_mode:=sim", "step_timeout:=30.0")
         finished = ros.spin_until(
             lambda: bool(records) and records[-1][1].tracking_step >= TRACKING_TICKS,
