@@ -40,8 +40,12 @@ class TickFollower:
         self.executor.add_node(self.node)
         self.records: list[TickRecord] = []
         self.error = ""
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
-                                      QoSProfile(depth=1000))
+        self.subscription = self.node.create_subscription(
+            DiagnosticArray, "/diagnostics", self._on_diagnostics, QoSProfile(depth=1000))
+
+    def matched(self) -> bool:
+        """This follower receives the controller's diagnostics (publisher matched)."""
+        return self.subscription.get_publisher_count() > 0
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

@@ -148,10 +148,9 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
         if "recorder" in commands:
             launch("recorder")
         launch("controller")
-        # The controller's endpoints appear once its solver is built; the recorder subscribes
-        # to them before the sim (and so the run) starts.
-        if not follower.wait(lambda: follower.node.count_publishers("/diagnostics") > 0,
-                             START_TIMEOUT, children):
+        # The controller's endpoints appear once its solver is built; this process and the
+        # recorder subscribe to them before the sim (and so the run) starts.
+        if not follower.wait(follower.matched, START_TIMEOUT, children):
             outcome["error"] = follower.error or "the controller did not come up"
             return outcome
         if "recorder" in commands and not follower.wait(
