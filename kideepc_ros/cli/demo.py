@@ -70,11 +70,16 @@ def _settings(args: argparse.Namespace) -> ControllerSettings:
         overrides["method"] = args.method
     path = None
     if args.config is not None:
+        if not args.config.is_file():
+            raise ConfigError(f"--config {args.config}: no such file")
         try:
             read_params_file(args.config, "controller")
             path = args.config
-        except ConfigError:
-            read_params_file(args.config, "ugv_sim")  # neither section: let it raise
+        except ConfigError as error:
+            try:
+                read_params_file(args.config, "ugv_sim")
+            except ConfigError:
+                raise ConfigError(f"{error} (nor an 'ugv_sim:' one)") from error
     return load_controller_settings(path, overrides)
 
 
