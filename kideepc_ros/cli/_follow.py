@@ -28,9 +28,13 @@ PROGRESS_PERIOD = 5.0
 
 
 class TickFollower:
-    """A node in domain ``domain_id`` (localhost discovery) collecting :class:`TickRecord`."""
+    """A node in domain ``domain_id`` (localhost discovery) collecting :class:`TickRecord`.
 
-    def __init__(self, domain_id: int) -> None:
+    ``stop`` is anything whose truth means "give up now" (the demo's signal request); the
+    wait loops check it every iteration.
+    """
+
+    def __init__(self, domain_id: int, stop: object = False) -> None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
@@ -40,6 +44,7 @@ class TickFollower:
         self.executor.add_node(self.node)
         self.records: list[TickRecord] = []
         self.error = ""
+        self._stop = stop
         self.subscription = self.node.create_subscription(
             DiagnosticArray, "/diagnostics", self._on_diagnostics, QoSProfile(depth=1000))
 
@@ -53,7 +58,9 @@ class TickFollower:
                 self.records.append(TickRecord.from_values(
                     [(kv.key, kv.value) for kv in status.values]))
 
-    def _dead_child(self, children: dict[str, subprocess.Popen]) -> str:
+    def _problem(self, children: dict[str, subprocess.Popen]) -> str:
+        if self._stop:
+            return "interrupted"
         for name, process in children.items():
             if process.poll() is not None:
                 return f"{name} exited with {process.returncode} (see its log)"
@@ -66,7 +73,7 @@ class TickFollower:
         while time.monotonic() < deadline:
             if predicate():
                 return True
-            self.error = self._dead_child(children)
+            self.error = self._problem(children)
             if self.error:
                 return False
             self.executor.spin_once(timeout_sec=0.05)
@@ -92,7 +99,7 @@ class TickFollower:
             if begin is not None and self.records[-1].stamp >= (
                     begin + duration - 1.5 * sample_time):
                 return True
-            self.error = self._dead_child(children)
+            self.error = self._problem(children)
             if not self.error and now - last_progress > stall_timeout:
                 self.error = f"no tick with odometry for {stall_timeout:g} s"
             if self.error:

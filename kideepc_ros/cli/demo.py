@@ -98,8 +98,18 @@ def _commands(args: argparse.Namespace, settings: ControllerSettings,
     return commands
 
 
-def _raise_interrupt(signum: int, _frame: Any) -> None:
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+class _StopRequest:
+    """SIGINT/SIGTERM recorded, not raised: the follow loops end at their next iteration
+    (a KeyboardInterrupt raised inside rclpy's C++ would surface as a RuntimeError)."""
+
+    def __init__(self) -> None:
+        self.signal = ""
+
+    def __call__(self, signum: int, _frame: Any) -> None:
+        self.signal = signal.Signals(signum).name
+
+    def __bool__(self) -> bool:
+        return bool(self.signal)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -121,12 +131,14 @@ def run(args: argparse.Namespace) -> int:
         return 2
     (out / "logs").mkdir(parents=True, exist_ok=True)
     commands = _commands(args, settings, out)
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    stop = _StopRequest()
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         with lease_domain() as lease:
-            outcome = _run_children(commands, lease.domain_id, settings, duration, out)
+            outcome = _run_children(commands, lease.domain_id, settings, duration, out, stop)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     report = _report(settings, args.clock, duration, out, lease.domain_id, outcome)
     (out / "demo.json").write_text(json.dumps(_json_safe(report), indent=2) + "\n")
     print(_table(report))
@@ -136,11 +148,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_children(commands: dict[str, list[str]], domain_id: int, settings: ControllerSettings,
-                  duration: float, out: Path) -> dict[str, Any]:
+                  duration: float, out: Path, stop: _StopRequest) -> dict[str, Any]:
     """Start the children, follow the ticks until ``duration``, stop them; what happened."""
     env = processes.isolated_env(domain_id)
     children: dict[str, subprocess.Popen] = {}
-    follower = TickFollower(domain_id)
+    follower = TickFollower(domain_id, stop)
     outcome: dict[str, Any] = {"interrupted": False, "completed": False, "error": "",
                                "exit_codes": {}, "records": follower.records}
     start = time.monotonic()
@@ -168,9 +180,11 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
                                                STALL_TIMEOUT)
         outcome["error"] = follower.error
     except KeyboardInterrupt:
-        outcome["interrupted"] = True
-        outcome["error"] = "interrupted"
+        stop.signal = stop.signal or "SIGINT"
     finally:
+        if stop:
+            outcome["interrupted"] = True
+            outcome["error"] = f"interrupted ({stop.signal})"
         for name in ("controller", "recorder", "ugv_sim"):
             if name in children:
                 outcome["exit_codes"][name] = processes.stop(children[name])
