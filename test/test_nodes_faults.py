@@ -11,7 +11,7 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
 
-from kideepc_ros.core.config import load_controller_settings
+from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.nodes import messages
 
 SETTINGS = load_controller_settings()
@@ -111,6 +111,46 @@ def test_killed_controller_sim_stops_applying_commands(ros: RosSession) -> None:
     assert ros.spin_until(lambda: odoms[-1].twist.twist.linear.x < 1e-3, 30.0, ("ugv_sim",))
     after = [m.twist.twist.linear.x for m in odoms[killed_at:]]
     assert after[-1] < 1e-3 and abs(odoms[-1].twist.twist.angular.z) < 1e-2
+    assert ros.stop("ugv_sim") == 0
+
+
+def test_killed_controller_sim_clock_command_timeout_in_sim_time(ros: RosSession) -> None:  # noqa: F811
+    """Sim clock, SIGKILL: the sim steps on after step_timeout with the held command until it
+    is cmd_timeout old in sim time, then with zero. The applied commands are read back from
+    the (noise-free) odometry: u = v_k + (v_k+1 - v_k) tau / Ts."""
+    sim = load_sim_settings()
+    records = ros.collect_records()
+    odoms = ros.collect(Odometry, "odom")
+    ros.start("controller", "clock_mode:=sim", "use_sim_time:=true")
+    ros.wait_subscriptions_matched(alive=("controller",), skip=("/odom",))
+    ros.start("ugv_sim", "clock_mode:=sim", "step_timeout:=0.05")
+    both = ("ugv_sim", "controller")
+    assert ros.spin_until(lambda: sum(r.phase == "collecting" for _, r in records) >= 40,
+                          60.0, both)
+    ros.children["controller"].send_signal(signal.SIGKILL)
+    ros.children["controller"].wait(10)
+    last_tick = records[-1][1].stamp
+    horizon = last_tick + sim.cmd_timeout + 1.0
+
+    def sim_time(msg: Odometry) -> float:
+        return messages.stamp_seconds(msg.header.stamp)
+
+    assert ros.spin_until(lambda: sim_time(odoms[-1]) >= horizon, 60.0, ("ugv_sim",))
+    ts = sim.sample_time
+    states = [(sim_time(m), m.twist.twist.linear.x, m.twist.twist.angular.z) for m in odoms
+              if sim_time(m) >= last_tick - 1e-9]
+    applied = [(t0, v0 + (v1 - v0) * sim.tau_v / ts, w0 + (w1 - w0) * sim.tau_omega / ts)
+               for (t0, v0, w0), (_, v1, w1) in zip(states, states[1:], strict=False)]
+    held = [t for t, u_v, u_w in applied if abs(u_v) > 1e-9 or abs(u_w) > 1e-9]
+    zero_from = max(held) + ts
+    assert all(abs(u_v) < 1e-9 and abs(u_w) < 1e-9 for t, u_v, u_w in applied if t >= zero_from)
+    # The last command (received at the last tick, or the one before) was held for
+    # cmd_timeout of sim time, not of wall time (the sim stepped every 0.05 s wall here).
+    assert abs(zero_from - last_tick - sim.cmd_timeout) <= 1.5 * ts, (zero_from, last_tick)
+    # (the first step may still carry the command before the last one if the kill fell
+    # between a tick's command and its diagnostics)
+    run = [(u_v, u_w) for t, u_v, u_w in applied if t < zero_from][1:]
+    assert np.allclose(run, run[-1], atol=1e-9, rtol=0.0), "the same command, held"
     assert ros.stop("ugv_sim") == 0
 
 
