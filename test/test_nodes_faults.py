@@ -125,8 +125,8 @@ def test_killed_controller_sim_clock_command_timeout_in_sim_time(ros: RosSession
     ros.wait_subscriptions_matched(alive=("controller",), skip=("/odom",))
     ros.start("ugv_sim", "clock_mode:=sim", "step_timeout:=0.05")
     both = ("ugv_sim", "controller")
-    assert ros.spin_until(lambda: sum(r.phase == "collecting" for _, r in records) >= 40,
-                          60.0, both)
+    assert ros.spin_until(lambda: sum(r.phase == "collecting" for _, r in records) >= 40
+                          and len(odoms) >= 10, 60.0, both)  # the probe sees the odometry
     ros.children["controller"].send_signal(signal.SIGKILL)
     ros.children["controller"].wait(10)
     last_tick = records[-1][1].stamp
@@ -144,13 +144,17 @@ def test_killed_controller_sim_clock_command_timeout_in_sim_time(ros: RosSession
     held = [t for t, u_v, u_w in applied if abs(u_v) > 1e-9 or abs(u_w) > 1e-9]
     zero_from = max(held) + ts
     assert all(abs(u_v) < 1e-9 and abs(u_w) < 1e-9 for t, u_v, u_w in applied if t >= zero_from)
-    # The last command (received at the last tick, or the one before) was held for
-    # cmd_timeout of sim time, not of wall time (the sim stepped every 0.05 s wall here).
-    assert abs(zero_from - last_tick - sim.cmd_timeout) <= 1.5 * ts, (zero_from, last_tick)
-    # (the first step may still carry the command before the last one if the kill fell
-    # between a tick's command and its diagnostics)
-    run = [(u_v, u_w) for t, u_v, u_w in applied if t < zero_from][1:]
-    assert np.allclose(run, run[-1], atol=1e-9, rtol=0.0), "the same command, held"
+    # The last command arrived at the last tick seen (or the next one, if the kill fell
+    # between that tick's command and its diagnostics) and was held while at most
+    # cmd_timeout old in sim time (the sim stepped every 0.05 s of wall time here).
+    before = [(t, u_v, u_w) for t, u_v, u_w in applied if t < zero_from]
+    same = [t for t, *u in before if np.allclose(u, before[-1][1:], atol=1e-9, rtol=0.0)]
+    received = min(same)
+    assert abs(received - last_tick) < 1.5 * ts, (received, last_tick)
+    held_steps = round((zero_from - received) / ts)
+    assert held_steps in (round(sim.cmd_timeout / ts), round(sim.cmd_timeout / ts) + 1), (
+        received, zero_from, last_tick)
+    assert same == [t for t, *_ in before if t >= received], "one command, held"
     assert ros.stop("ugv_sim") == 0
 
 

@@ -25,6 +25,7 @@ from kideepc_ros.tick_record import STATUS_NAME, TickRecord
 SETTINGS = load_controller_settings()
 TS = SETTINGS.sample_time
 TRACKING_TICKS = 30
+MIN_ODOMETRY = 50
 
 
 def _wrap(angle: float) -> float:
@@ -49,9 +50,12 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
         ros.start("controller", "clock_mode:=sim", "use_sim_time:=true")
         ros.wait_subscriptions_matched(alive=("controller",), skip=("/odom",))
         ros.start("ugv_sim", "clock_mode:=sim", "step_timeout:=30.0")
+        # The probe may discover the sim (odometry) only after some steps: the loop goes on
+        # until it has seen some of both.
         finished = ros.spin_until(
-            lambda: bool(records) and records[-1][1].tracking_step >= TRACKING_TICKS,
-            timeout=300.0, alive=("ugv_sim", "controller"))
+            lambda: bool(records) and records[-1][1].tracking_step >= TRACKING_TICKS
+            and len(topics["odom"]) >= MIN_ODOMETRY, timeout=300.0,
+            alive=("ugv_sim", "controller"))
         assert finished, ros.logs()
         yield {"ros": ros, "records": records, **topics}
 
@@ -59,7 +63,8 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
 def test_odometry_frames_quaternion_and_twist(run: dict[str, Any]) -> None:
     odoms: list[Odometry] = run["odom"]
     records = {round(r.stamp / TS): r for _, r in run["records"]}
-    assert len(odoms) > SETTINGS.data_length
+    assert len(odoms) >= MIN_ODOMETRY
+    matched = 0
     for msg in odoms:
         assert msg.header.frame_id == "odom" and msg.child_frame_id == "base_link"
         q = msg.pose.pose.orientation
@@ -70,10 +75,12 @@ def test_odometry_frames_quaternion_and_twist(run: dict[str, Any]) -> None:
         assert math.isclose(stamp, step * TS, abs_tol=1e-6), "sim-clock stamps are k Ts"
         record = records.get(step)
         if record is not None:  # the state the controller used at that tick
+            matched += 1
             assert msg.pose.pose.position.x == record.x
             assert msg.twist.twist.linear.x == record.v
             assert msg.twist.twist.angular.z == record.omega
             assert abs(_wrap(quaternion_yaw(q) - record.theta)) < 1e-9
+    assert matched >= MIN_ODOMETRY - 2
     assert max(m.twist.twist.linear.x for m in odoms) > 0.1, "the robot moved"
 
 
