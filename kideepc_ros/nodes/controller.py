@@ -12,8 +12,12 @@ Topics:
     :class:`~kideepc_ros.tick_record.TickRecord`).
 
 Ticks come from a timer of period Ts on the node's clock. ``clock_mode: wall``: each tick
-uses the newest odometry and records its age; a tick whose odometry is not the one after the
-previous tick's (stamps Ts apart within Ts/2: repeated or skipped, e.g. after a late tick)
+uses the newest odometry and records its age; the timer is phase-locked to regular odometry
+(:data:`WALL_PHASE`) so that commands reach the robot before its next step whatever the
+start-up phase was. A tick that finds nothing newer than last time
+first lets the executor take odometry that arrived meanwhile (it serves timers before
+subscriptions, so a late tick would see stale odometry). A tick whose odometry is not the one
+after the previous tick's (stamps Ts apart within Ts/2: repeated or skipped, e.g. late ticks)
 counts a stamp mismatch. ``clock_mode: sim`` (ROS time from ``/clock``;
 ``use_sim_time`` is switched on if not given): a tick at time t uses the odometry stamped t
 (within Ts/2); if that has not arrived yet the tick waits for it (at most
@@ -39,6 +43,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.timer import Timer
 
 from ..core.config import ControllerSettings
 from ..core.controller import RESYNC, RecedingHorizonController, StepResult
@@ -50,6 +55,11 @@ from .path_cdr import PathPublisher
 
 SIM_ODOM_WAIT = 1.0
 """Sim clock: wall seconds a tick waits for the odometry of its step before it runs anyway."""
+WALL_PHASE = 0.2
+"""Wall clock: ticks aim at this fraction of Ts after the odometry's stamp, so a command
+reaches the robot well before its next step."""
+WALL_PHASE_TOLERANCE = 0.1
+"""Wall clock: a tick phase this far (fraction of Ts) from :data:`WALL_PHASE` is corrected."""
 PE_RANK_PERIOD = 1.0
 """Wall seconds between two PE-rank evaluations (an SVD of the input Hankel); it is also
 evaluated whenever the phase changes (e.g. when tracking starts)."""
@@ -109,6 +119,10 @@ class ControllerNode(Node):
         if self.sim_clock:
             self._guard = self.create_timer(SIM_ODOM_WAIT, self._on_guard, autostart=False,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self._deferred_ns: int | None = None
+            self._rephase: Timer | None = None
+            self._defer = self.create_guard_condition(self._on_deferred)
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -156,6 +170,14 @@ class ControllerNode(Node):
         until_next = self._timer.time_until_next_call()
         self._expected_ns = now_ns + (until_next if until_next is not None else self._step_ns)
         if not self.sim_clock:
+            odom = self._odom
+            if odom is not None and self._used_odom_ns is not None \
+                    and odom.stamp_ns <= self._used_odom_ns:
+                # Nothing new since the last tick: the executor serves timers before
+                # subscriptions, so let odometry that arrived meanwhile in first.
+                self._deferred_ns = scheduled_ns
+                self._defer.trigger()
+                return
             self._tick(now_ns, now_ns - scheduled_ns)
             return
         half = self._step_ns // 2
@@ -171,6 +193,37 @@ class ControllerNode(Node):
             self._guard.reset()
             return
         self._tick(now_ns, 0)
+
+    def _keep_phase(self, scheduled_ns: int, stamp_ns: int) -> None:
+        """Wall clock: move the ticks to :data:`WALL_PHASE` Ts after the odometry's stamp when
+        the regular odometry shows they are elsewhere (the two timers' phase is arbitrary at
+        start-up; a tick just before the robot's step would reach it a step late)."""
+        target = round(WALL_PHASE * self._step_ns)
+        lag = scheduled_ns - stamp_ns
+        if self._rephase is not None or abs(lag - target) <= WALL_PHASE_TOLERANCE * self._step_ns:
+            return
+        now_ns = self._now_ns()
+        delay = stamp_ns + self._step_ns + target - now_ns
+        while delay <= 0:
+            delay += self._step_ns
+        self._timer.cancel()
+        self._rephase = self.create_timer(delay * 1e-9, self._on_rephase)
+        self._expected_ns = now_ns + delay
+        self.get_logger().info(f"wall clock: ticks moved from {lag * 1e-6:.1f} ms to "
+                               f"{target * 1e-6:.1f} ms after the odometry")
+
+    def _on_rephase(self) -> None:
+        self.destroy_timer(self._rephase)
+        self._rephase = None
+        self._timer.reset()
+        self._on_timer()
+
+    def _on_deferred(self) -> None:
+        """Wall clock: the tick put off by one executor turn (see :meth:`_on_timer`)."""
+        if self._deferred_ns is not None:
+            now_ns, scheduled_ns = self._now_ns(), self._deferred_ns
+            self._deferred_ns = None
+            self._tick(now_ns, now_ns - scheduled_ns)
 
     def _serve_pending(self) -> None:
         self._guard.cancel()
@@ -223,6 +276,8 @@ class ControllerNode(Node):
                     self._in_gap = True
             self._used_odom_ns = None
         else:
+            if not self.sim_clock and self._used_odom_ns is not None and not mismatch:
+                self._keep_phase(tick_ns - jitter_ns, self._odom.stamp_ns)
             self._had_odom, self._in_gap = True, False
             self._used_odom_ns = self._odom.stamp_ns
             state = self.core.unwrap(self._odom.state)
