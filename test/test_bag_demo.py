@@ -67,12 +67,13 @@ def test_demo_bags_read_the_same_with_rosbags_and_mcap(demos: dict[str, Path]) -
         counts, records = _with_rosbags(bag)
         mcap_counts, mcap_records = _with_mcap(bag)
         assert counts == declared == mcap_counts, method
-        # The demo starts ugv_sim only once the recorder is subscribed to the controller's
-        # topics, so those are complete; ugv_sim's own odom and clock can lose their first
-        # messages (or, rarely, all) to DDS discovery, as it steps once the controller matched.
-        assert {"/cmd_vel", "/controller/predicted_path", "/controller/reference_path",
-                "/diagnostics"} <= set(counts), (method, counts)
+        # The demo starts ugv_sim once the recorder subscribes to the controller's topics,
+        # and the sim's first step waits for two odom and /clock subscribers (controller and
+        # recorder): every topic is complete from the first step.
+        assert {"/odom", "/clock", "/cmd_vel", "/controller/predicted_path",
+                "/controller/reference_path", "/diagnostics"} <= set(counts), (method, counts)
         assert counts["/cmd_vel"] >= counts["/diagnostics"]  # a command each tick (+ stop)
+        assert counts["/odom"] >= counts["/diagnostics"]  # the odometry of every tick
         assert [r.to_values() for r in records] == [r.to_values() for r in mcap_records]
         assert len(records) >= report["ticks"], "the bag has every tick the live run saw"
         assert {r.method for r in records} == {method}

@@ -90,9 +90,12 @@ def _commands(args: argparse.Namespace, settings: ControllerSettings,
     sim = [*common, "-p", f"clock_mode:={args.clock}"]
     if args.clock == "sim":
         controller += ["-p", "use_sim_time:=true"]
+    record = not args.no_record and importlib.util.find_spec("kideepc_ros.nodes.recorder")
+    if record:  # the sim's first step waits until the recorder sees odom and /clock too
+        sim += ["-p", "subscribers:=2"]
     commands = {"controller": processes.node_command("controller", controller),
                 "ugv_sim": processes.node_command("ugv_sim", sim)}
-    if not args.no_record and importlib.util.find_spec("kideepc_ros.nodes.recorder"):
+    if record:
         commands["recorder"] = processes.node_command(
             "recorder", ["-p", f"output:={(out / 'bag').resolve()}"])
     return commands

@@ -14,8 +14,9 @@ Clock modes (parameter ``clock_mode``):
     k Ts, then ``/clock`` = k Ts; wait for the next ``cmd_vel`` (the command for step k),
     apply it, step, repeat. If no command arrives within ``step_timeout`` wall seconds the
     plant steps with the held command (zero once older than ``cmd_timeout`` in sim time).
-    Stepping starts once a node subscribes ``odom`` and one publishes ``cmd_vel`` (or after
-    ``step_timeout``), so a run is deterministic and as fast as the controller.
+    Stepping starts once ``subscribers`` nodes subscribe ``odom`` and ``/clock`` and one
+    publishes ``cmd_vel`` (without a controller: after ``step_timeout``), so a run is
+    deterministic, recorded from its first step, and as fast as the controller.
 """
 
 from __future__ import annotations
@@ -35,6 +36,9 @@ from ..core.plant import SimulatedUGV
 from . import messages
 from .common import declare_settings, run_node
 
+START_WAIT = 10.0
+"""Sim clock: wall seconds the first step waits for the expected subscribers once the
+controller is there."""
 POLL_PERIOD = 0.01
 """Wall period (s) of the sim-clock supervisor (start-up matching, step time-out)."""
 CLOCK_REPUBLISH = 0.1
@@ -126,11 +130,21 @@ class UgvSimNode(Node):
         return (self.odom_pub.get_subscription_count() > 0
                 and self.cmd_sub.get_publisher_count() > 0)
 
+    def _all_matched(self) -> bool:
+        """The controller and every expected subscriber (e.g. a recorder) see odom and /clock:
+        the first step then reaches all of them."""
+        wanted = self.settings.subscribers
+        return (self._controller_matched() and self.odom_pub.get_subscription_count() >= wanted
+                and self.clock_pub.get_subscription_count() >= wanted)
+
     def _supervise(self) -> None:
         waited = time.monotonic() - self._wait_start
         if not self._started:
-            matched = self._controller_matched()
-            if matched or waited > self.settings.step_timeout:
+            matched = self._all_matched()
+            # Without a controller, step after step_timeout; with one, give the other
+            # subscribers time to be discovered (up to START_WAIT) before starting without them.
+            if (matched or (waited > self.settings.step_timeout
+                            and (not self._controller_matched() or waited > START_WAIT))):
                 self.get_logger().info(
                     f"controller matched after {waited:.2f} s: stepping" if matched else
                     f"no controller after step_timeout ({waited:.2f} s): stepping anyway")
