@@ -29,8 +29,10 @@ setup(
         "matplotlib",
         "tqdm",
     ],
+    # wheel and a current setuptools let the install test build the package without
+    # fetching build dependencies at test time.
     extras_require={"test": ["pytest", "ruff", "colcon-common-extensions", "colcon-ros",
-                             "ros-jazzy-ament-package"]},
+                             "ros-jazzy-ament-package", "setuptools>=70", "wheel"]},
     zip_safe=True,
     maintainer="kideepc_ros maintainers",
     maintainer_email="maintainers@users.noreply.github.com",

@@ -43,7 +43,7 @@ def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The install prefix of ``colcon build`` of a copy of the package."""
     workspace = tmp_path_factory.mktemp("colcon_ws")
     shutil.copytree(ROOT, workspace / "src" / PACKAGE, ignore=shutil.ignore_patterns(
-        ".git", "__pycache__", "*.egg-info", "build", "install", "log", "runs", "out",
+        ".git", ".venv", "__pycache__", "*.egg-info", "build", "install", "log", "runs", "out",
         ".pytest_cache", ".ruff_cache", "test"))
     colcon = shutil.which("colcon") or str(Path(sys.executable).parent / "colcon")
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}"
