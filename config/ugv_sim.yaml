@@ -25,5 +25,5 @@ ugv_sim:
     clock_mode: wall
     # sim clock: wall time to wait for the command before stepping anyway. [double] unit: s; > 0.0
     step_timeout: 1.0
-    # sim clock: odom and /clock subscribers to wait for before the first step (kideepc demo asks for 2 when it records: the controller and the recorder). [integer] unit: -; >= 1, <= 100
+    # odom (and, sim clock, /clock) subscribers to wait for before the first step, 10 s at most (kideepc demo asks for 2 when it records: the controller and the recorder). [integer] unit: -; >= 1, <= 100
     subscribers: 1

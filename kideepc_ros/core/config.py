@@ -138,9 +138,10 @@ class SimSettings:
                             choices=("wall", "sim"))
     step_timeout: float = _spec(1.0, "s", "sim clock: wall time to wait for the command "
                                 "before stepping anyway", low=0.0, low_open=True)
-    subscribers: int = _spec(1, "-", "sim clock: odom and /clock subscribers to wait for "
-                             "before the first step (kideepc demo asks for 2 when it records: "
-                             "the controller and the recorder)", low=1, high=100)
+    subscribers: int = _spec(1, "-", "odom (and, sim clock, /clock) subscribers to wait for "
+                             "before the first step, 10 s at most (kideepc demo asks for 2 "
+                             "when it records: the controller and the recorder)", low=1,
+                             high=100)
 
 
 def field_specs(settings_type: type) -> list[dataclasses.Field]:

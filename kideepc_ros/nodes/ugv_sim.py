@@ -8,7 +8,8 @@ Clock modes (parameter ``clock_mode``):
 
 ``wall``
     A timer at 1/Ts in real time steps the plant and publishes the odometry stamped with the
-    node's clock.
+    node's clock, from the moment ``subscribers`` nodes subscribe ``odom`` (at most
+    :data:`START_WAIT` later).
 ``sim``
     The node owns ROS time and publishes ``/clock``. Step k: publish the odometry stamped
     k Ts, then ``/clock`` = k Ts; wait for the next ``cmd_vel`` (the command for step k),
@@ -73,6 +74,8 @@ class UgvSimNode(Node):
             self.create_timer(POLL_PERIOD, self._supervise,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
+            self._wall_started = False
+            self._wall_wait_start = time.monotonic()
             self.create_timer(s.sample_time, self._wall_step)
         self.get_logger().info(
             f"UGV sim: Ts={s.sample_time} s, tau_v={s.tau_v} s, tau_omega={s.tau_omega} s, "
@@ -103,6 +106,14 @@ class UgvSimNode(Node):
 
     # ---------------------------------------------------------------------- wall clock
     def _wall_step(self) -> None:
+        if not self._wall_started:
+            # The robot rests until every expected odom subscriber (e.g. a recorder) is
+            # matched, so a recording starts with the run's first sample.
+            waited = time.monotonic() - self._wall_wait_start
+            if (self.odom_pub.get_subscription_count() < self.settings.subscribers
+                    and waited < START_WAIT):
+                return
+            self._wall_started = True
         now_ns = self.get_clock().now().nanoseconds
         self.plant.step(self._applied_command(now_ns * 1e-9))
         self._publish_odom(now_ns)
