@@ -28,6 +28,10 @@ def test_experiment_all_writes_metrics_plots_and_comparison(tmp_path):
     assert "paper: KiDeePC" in table and "0.435" in table and "404" in table
     kideepc = json.loads((out / "kideepc" / "metrics.json").read_text())
     assert kideepc["solver_failures"] == 0 and kideepc["mean_error_m"] < 0.01
+    assert kideepc["excitation"] == {"order": 37, "rank": 74, "required": 74,
+                                     "persistently_exciting": True}
+    deepc = json.loads((out / "deepc" / "metrics.json").read_text())
+    assert deepc["excitation"]["order"] == 40 and deepc["excitation"]["persistently_exciting"]
 
 
 def test_experiment_follows_timed_waypoints(tmp_path):

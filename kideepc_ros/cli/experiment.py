@@ -118,6 +118,9 @@ def run(args: argparse.Namespace) -> int:
         metrics["build_s"] = log.build_time
         results[method], logs[method] = metrics, log
         _save_run(args.out / method, method, log, metrics)
+        pe = metrics["excitation"]
+        print(f"{method:8s} collection: PE rank {pe['rank']}/{pe['required']} "
+              f"(order {pe['order']})")
         print(f"{method:8s} mean error {metrics['mean_error_m']:.4f} m, failures "
               f"{metrics['solver_failures']}/{metrics['steps']}, mean |du| "
               f"{metrics['mean_abs_du']:.4f}, solve median {metrics['solve_ms']['median']:.2f} "

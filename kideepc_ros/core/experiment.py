@@ -13,6 +13,7 @@ import numpy as np
 
 from .config import ControllerSettings, SimSettings
 from .controller import TRACKING, RecedingHorizonController
+from .excitation import excitation_report
 from .metrics import summarize
 from .plant import SimulatedUGV
 from .reference import TimedPath
@@ -33,6 +34,7 @@ class ClosedLoopLog:
         work_time: whole controller step (s), (n,).
         collection_inputs: inputs of the collection phase, (T, 2).
         build_time: problem + solver build time (s).
+        excitation: PE check of the collected inputs (order L + n, rank, required).
     """
 
     time: np.ndarray
@@ -45,11 +47,14 @@ class ClosedLoopLog:
     work_time: np.ndarray
     collection_inputs: np.ndarray
     build_time: float
+    excitation: dict
 
     def metrics(self, method: str) -> dict:
-        """The ``metrics.json`` record of this run."""
-        return summarize(method, self.state[:, :2], self.reference[:, :2], self.inputs,
-                         ~self.success, self.solve_time)
+        """The ``metrics.json`` record of this run (plus the collection's PE check)."""
+        record = summarize(method, self.state[:, :2], self.reference[:, :2], self.inputs,
+                           ~self.success, self.solve_time)
+        record["excitation"] = self.excitation
+        return record
 
 
 def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, steps: int,
@@ -81,5 +86,7 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
             progress(1)
     time, state, ref, u, success, solve, qp, work = (np.array(c) for c in
                                                      zip(*rows, strict=True))
+    collection_inputs = np.array(collection)
     return ClosedLoopLog(time, state, ref, u, success.astype(bool), solve, qp, work,
-                         np.array(collection), controller.build_time)
+                         collection_inputs, controller.build_time,
+                         excitation_report(collection_inputs, controller.pe_order))
