@@ -3,6 +3,7 @@
 Each module holds one piece of the paper (Zhang & Kayacan, KiDeePC):
 
 - :mod:`.model`       UGV kinematics (1), dynamics (2), Euler step
+- :mod:`.plant`       the simulated UGV (model + input clipping + measurement noise)
 - :mod:`.excitation`  multi-sine collection input and persistency-of-excitation check
 - :mod:`.data`        sliding window of the last T samples and Hankel matrices H_L
 - :mod:`.reference`   figure-eight, circle and timed-waypoint references
@@ -11,4 +12,5 @@ Each module holds one piece of the paper (Zhang & Kayacan, KiDeePC):
 - :mod:`.controller`  the receding-horizon loop of Algorithm 1
 - :mod:`.metrics`     Euclidean error, failures, smoothness, timing statistics
 - :mod:`.config`      ROS 2 params YAML -> validated settings
+- :mod:`.experiment`  the offline closed loop (controller against the simulated plant)
 """
