@@ -68,7 +68,8 @@ class RunSamples:
         return euclidean_errors(self.positions, self.reference)
 
 
-def _column(records: Sequence[TickRecord], *names: str) -> np.ndarray:
+def column(records: Sequence[TickRecord], *names: str) -> np.ndarray:
+    """The fields ``names`` of ``records`` as a float array (len(records), len(names))."""
     return np.array([[getattr(r, n) for n in names] for r in records], dtype=float).reshape(
         len(records), len(names))
 
@@ -87,7 +88,7 @@ def tracking_samples(records: Sequence[TickRecord], steps: int | None = None) ->
     if len(finite) < len(ticks):
         notes.append(f"{len(ticks) - len(finite)} tracking ticks without a finite position or "
                      "reference left out")
-    stamps = _column(finite, "stamp")[:, 0]
+    stamps = column(finite, "stamp")[:, 0]
     solved = np.array([r.solved for r in finite], dtype=bool)
     phases = [r.phase for r in records]
     extras: dict[str, Any] = {name: max((getattr(r, name) for r in records), default=0)
@@ -98,12 +99,12 @@ def tracking_samples(records: Sequence[TickRecord], steps: int | None = None) ->
     return RunSamples(
         method=next((r.method for r in records if r.method), "unknown"),
         time=stamps - stamps[0] if stamps.size else stamps,
-        positions=_column(finite, "x", "y"), reference=_column(finite, "ref_x", "ref_y"),
-        inputs=_column(finite, "u_v", "u_omega"),
+        positions=column(finite, "x", "y"), reference=column(finite, "ref_x", "ref_y"),
+        inputs=column(finite, "u_v", "u_omega"),
         failures=np.array([r.solved and not r.success for r in finite], dtype=bool),
-        solve_times=np.where(solved, _column(finite, "solve_ms")[:, 0] / 1e3, np.nan),
-        work_times=_column(finite, "work_ms")[:, 0] / 1e3,
-        jitter_times=_column(finite, "jitter_ms")[:, 0] / 1e3, extras=extras, notes=notes)
+        solve_times=np.where(solved, column(finite, "solve_ms")[:, 0] / 1e3, np.nan),
+        work_times=column(finite, "work_ms")[:, 0] / 1e3,
+        jitter_times=column(finite, "jitter_ms")[:, 0] / 1e3, extras=extras, notes=notes)
 
 
 def metrics(samples: RunSamples) -> dict[str, Any]:

@@ -18,7 +18,6 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -29,10 +28,10 @@ from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from kideepc_ros import processes
+from kideepc_ros.analysis import tracking_samples
 from kideepc_ros.core import metrics
 from kideepc_ros.core.config import load_controller_settings, load_sim_settings
-from kideepc_ros.core.controller import RecedingHorizonController
-from kideepc_ros.core.plant import SimulatedUGV
+from kideepc_ros.core.experiment import run_closed_loop
 from kideepc_ros.domain import lease_domain
 from kideepc_ros.tick_record import STATUS_NAME, TickRecord
 
@@ -202,31 +201,13 @@ def run_node_briefly(name: str, *params: str, timeout: float = 60.0) -> subproce
 
 def tracking_summary(records: list[TickRecord], method: str, steps: int) -> dict[str, Any]:
     """core.metrics summary of the first ``steps`` tracking ticks of diagnostics records."""
-    ticks = [r for r in records if r.phase == "tracking" and r.tracking_step < steps]
-    positions = np.array([[r.x, r.y] for r in ticks]).reshape(-1, 2)
-    reference = np.array([[r.ref_x, r.ref_y] for r in ticks]).reshape(-1, 2)
-    inputs = np.array([[r.u_v, r.u_omega] for r in ticks]).reshape(-1, 2)
-    failures = np.array([r.solved and not r.success for r in ticks])
-    solve = np.array([r.solve_ms * 1e-3 for r in ticks])
-    return metrics.summarize(method, positions, reference, inputs, failures, solve)
+    samples = tracking_samples(records, steps)
+    return metrics.summarize(method, samples.positions, samples.reference, samples.inputs,
+                             samples.failures, samples.solve_times)
 
 
 def offline_closed_loop(steps: int, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The core controller and plant in a loop, no ROS: metrics of the first ``steps`` tracking
     steps (run in a spawned process next to the ROS run)."""
     settings = load_controller_settings(overrides=overrides)
-    plant = SimulatedUGV(load_sim_settings())
-    controller = RecedingHorizonController(settings)
-    positions, reference, inputs, failures, solve = [], [], [], [], []
-    while len(positions) < steps:
-        state = plant.measure()
-        result = controller.step(state)
-        if result.phase == "tracking":
-            positions.append(state[:2])
-            reference.append(result.reference_pose[:2])
-            inputs.append(result.u)
-            failures.append(not result.success)
-            solve.append(result.solve_time)
-        plant.step(result.u)
-    return metrics.summarize(settings.method, np.array(positions), np.array(reference),
-                             np.array(inputs), np.array(failures), np.array(solve))
+    return run_closed_loop(settings, load_sim_settings(), steps).metrics(settings.method)

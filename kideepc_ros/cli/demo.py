@@ -21,9 +21,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from .. import processes
+from ..analysis import column, tracking_samples
+from ..comparison import json_safe
 from ..core import metrics
 from ..core.config import (
     ConfigError,
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         for s, handler in previous.items():
             signal.signal(s, handler)
     report = _report(settings, args.clock, duration, out, lease.domain_id, outcome)
-    (out / "demo.json").write_text(json.dumps(_json_safe(report), indent=2) + "\n")
+    (out / "demo.json").write_text(json.dumps(json_safe(report), indent=2) + "\n")
     print(_table(report))
     if outcome["interrupted"]:
         return 130
@@ -204,17 +204,9 @@ def _report(settings: ControllerSettings, clock: str, duration: float, out: Path
     active = [r for r in records if r.phase != "stopped"]
     end = active[0].stamp + duration - 0.5 * settings.sample_time if active else math.inf
     run = [r for r in records if r.stamp < end]
-    tracking = [r for r in run if r.phase == "tracking"]
-
-    def column(rows: list[TickRecord], *names: str) -> np.ndarray:
-        return np.array([[getattr(r, n) for n in names] for r in rows], dtype=float).reshape(
-            len(rows), len(names))
-
-    summary = metrics.summarize(
-        settings.method, column(tracking, "x", "y"), column(tracking, "ref_x", "ref_y"),
-        column(tracking, "u_v", "u_omega"),
-        np.array([r.solved and not r.success for r in tracking], dtype=bool),
-        column(tracking, "solve_ms")[:, 0] * 1e-3)
+    samples = tracking_samples(run)
+    summary = metrics.summarize(settings.method, samples.positions, samples.reference,
+                                samples.inputs, samples.failures, samples.solve_times)
     last = run[-1] if run else TickRecord()
     expected = round((run[-1].stamp - run[0].stamp) / settings.sample_time) + 1 if run else 0
     bag = out / "bag"
@@ -222,10 +214,10 @@ def _report(settings: ControllerSettings, clock: str, duration: float, out: Path
         "method": settings.method, "solver": settings.solver, "clock": clock,
         "duration_s": duration, "completed": outcome["completed"], "error": outcome["error"],
         "domain_id": domain_id, "wall_time_s": outcome.get("wall_time_s", math.nan),
-        "ticks": len(run), "ticks_expected": expected, "tracking_ticks": len(tracking),
+        "ticks": len(run), "ticks_expected": expected, "tracking_ticks": summary["steps"],
         "mean_error_m": summary["mean_error_m"], "metrics": summary,
         "failures": last.failures, "solve_ms": summary["solve_ms"],
-        "work_ms": metrics.timing_ms(column(tracking, "work_ms")[:, 0] * 1e-3),
+        "work_ms": metrics.timing_ms(samples.work_times),
         "work_ms_all_ticks": metrics.timing_ms(column(run, "work_ms")[:, 0] * 1e-3),
         "jitter_ms": metrics.timing_ms(column(run, "jitter_ms")[:, 0] * 1e-3),
         "deadline_misses": last.deadline_misses, "stamp_mismatches": last.stamp_mismatches,
@@ -233,16 +225,6 @@ def _report(settings: ControllerSettings, clock: str, duration: float, out: Path
         "exit_codes": outcome["exit_codes"],
         "bag": str(bag) if bag.exists() else None, "logs": str(out / "logs"),
     }
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    return value
 
 
 def _table(report: dict[str, Any]) -> str:
