@@ -99,10 +99,10 @@ def test_gap_resyncs_before_solving_again():
 
 def test_fixed_hankel_freezes_the_offline_data():
     settings, controller, plant, _ = _controller_after_collection(hankel_update="fixed")
-    frozen = controller._frozen.inputs.copy()
+    frozen = controller.data.inputs.copy()
     for _ in range(10):
         plant.step(controller.step(plant.measure()).u)
-    np.testing.assert_array_equal(controller._frozen.inputs, frozen)
+    np.testing.assert_array_equal(controller.data.inputs, frozen)
     assert controller.failures == 0
 
 

@@ -96,7 +96,6 @@ class RecedingHorizonController:
         self.pe_order = order
         self.data = SlidingWindow(settings.data_length, N_INPUT, N_STATE)
         self.recent = SlidingWindow(settings.t_ini, N_INPUT, N_STATE)
-        self._frozen: SlidingWindow | None = None
         self._base_reference = reference or builtin_reference(
             settings.reference, settings.reference_size, settings.reference_period)
         self._anchor = settings.reference_anchor == "robot" if reference is None else False
@@ -179,8 +178,6 @@ class RecedingHorizonController:
 
     def _start_tracking(self, state: np.ndarray) -> None:
         self.phase = TRACKING
-        if self.settings.hankel_update == "fixed":
-            self._frozen = self.data.copy()
         self.reference = (self._base_reference.anchored(state[:N_KIN]) if self._anchor
                           else self._base_reference)
         self._reference_start = 0
@@ -196,7 +193,7 @@ class RecedingHorizonController:
     def _track(self, state: np.ndarray) -> StepResult:
         settings = self.settings
         horizon = settings.horizon
-        window = self._frozen if self._frozen is not None else self.data
+        window = self.data  # frozen after collection when hankel_update is fixed
         reference_window = self._reference_at(np.arange(1, horizon + 1))
         data = StepData(window.inputs, window.states, self.recent.inputs,
                         np.vstack([self.recent.states, state]), reference_window)
@@ -251,7 +248,7 @@ class RecedingHorizonController:
     # ---------------------------------------------------------------------------- reports
     def pe_rank(self) -> tuple[int, int]:
         """(rank, required) of the input Hankel of depth L + n on the current data window."""
-        window = self._frozen if self._frozen is not None else self.data
+        window = self.data  # frozen after collection when hankel_update is fixed
         return pe_rank(window.inputs, self.pe_order), self.pe_order * N_INPUT
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import ControllerSettings, SimSettings
-from .controller import TRACKING, RecedingHorizonController
+from .controller import RecedingHorizonController
 from .excitation import excitation_report
 from .metrics import summarize
 from .plant import SimulatedUGV
@@ -75,7 +75,7 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
     collection: list[np.ndarray] = []
     while len(rows) < steps:
         result = controller.step(plant.measure())
-        if result.phase == TRACKING or result.tracking_step >= 0:
+        if result.tracking_step >= 0:  # tracking or resync
             rows.append((result.tracking_step * settings.sample_time, plant.state.copy(),
                          result.reference_pose, result.u, result.success, result.solve_time,
                          result.qp_time, result.work_time))
