@@ -13,7 +13,7 @@ from rosbags.interfaces import QosTime as T
 
 from kideepc_ros.bag import BagWriter, jazzy_typestore, topic_from_type
 from kideepc_ros.core import metrics
-from kideepc_ros.tick_record import STATUS_NAME, TickRecord
+from kideepc_ros.core.trace import STATUS_NAME, TickRecord
 
 INFINITE = T(9223372036, 854775807)
 RELIABLE = Qos(QosHistory.UNKNOWN, 0, QosReliability.RELIABLE, QosDurability.VOLATILE, INFINITE,
@@ -110,7 +110,7 @@ def synthetic_records(method: str = "kideepc", collect: int = 20, track: int = 2
 
 
 def expected_metrics(records: Sequence[TickRecord], method: str) -> dict[str, Any]:
-    """core.metrics.summarize over the tracking ticks, computed without kideepc_ros.analysis."""
+    """core.metrics.summarize over the tracking ticks, computed without the report package."""
     ticks = [r for r in records if r.phase == "tracking"]
     return metrics.summarize(
         method, np.array([[r.x, r.y] for r in ticks]),

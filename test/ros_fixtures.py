@@ -1,7 +1,7 @@
 """Fixtures for the node tests: an isolated ROS domain per test, child nodes, a probe node.
 
 No launch_testing: nodes run as subprocesses (``python -m kideepc_ros.nodes.<name>``) in
-their own process groups, in a domain leased for the test (:mod:`kideepc_ros.domain`) with
+their own process groups, in a domain leased for the test (:mod:`kideepc_ros.launch.domain`) with
 discovery on localhost only. The test process joins the domain with its own rclpy context
 and probe node, waits for publisher/subscriber matching instead of sleeping, and at the end
 ends every child, shuts its context down and cleans Fast DDS shared memory.
@@ -27,13 +27,13 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
-from kideepc_ros import processes
-from kideepc_ros.analysis import tracking_samples
 from kideepc_ros.core import metrics
 from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.experiment import run_closed_loop
-from kideepc_ros.domain import lease_domain
-from kideepc_ros.tick_record import STATUS_NAME, TickRecord
+from kideepc_ros.core.trace import STATUS_NAME, TickRecord
+from kideepc_ros.launch import processes
+from kideepc_ros.launch.domain import lease_domain
+from kideepc_ros.report.analysis import tracking_samples
 
 MATCH_TIMEOUT = 10.0
 """Wall seconds to wait for publisher/subscriber matching."""

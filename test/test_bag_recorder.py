@@ -23,7 +23,7 @@ from std_msgs.msg import Int32, String
 
 from kideepc_ros.bag import BagError, check_bag, jazzy_typestore, read_messages
 from kideepc_ros.cli import main
-from kideepc_ros.tick_record import STATUS_NAME, TickRecord
+from kideepc_ros.core.trace import STATUS_NAME, TickRecord
 
 COUNT = 40
 FLUSH_PERIOD = 1.0

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from kideepc_ros import processes
-from kideepc_ros.domain import lease_domain
+from kideepc_ros.launch import processes
+from kideepc_ros.launch.domain import lease_domain
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "kideepc_ros"

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from kideepc_ros.domain import lease_domain
-from kideepc_ros.processes import isolated_env
+from kideepc_ros.launch.domain import lease_domain
+from kideepc_ros.launch.processes import isolated_env
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from kideepc_ros import processes
+from kideepc_ros.launch import processes
 
 
 def test_demo_sim_clock_short(tmp_path: Path) -> None:

@@ -13,9 +13,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .. import comparison, plots
-from ..analysis import RunSamples, load_bag
 from ..bag import BagError
+from ..report import comparison, plots
+from ..report.analysis import RunSamples, load_bag
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:

@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from ..comparison import json_safe
 from ..core.config import ConfigError, load_controller_settings, load_sim_settings
 from ..core.experiment import run_closed_loop
 from ..core.metrics import timing_ms
+from ..report.comparison import json_safe
 
 # OSQP is left out of the defaults: at the paper's weights the condensed Hessian's condition
 # number is about 1e14 and OSQP failed half the steps at 50 ms each (measured); ask for it

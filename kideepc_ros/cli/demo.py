@@ -21,9 +21,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .. import processes
-from ..analysis import column, tracking_samples
-from ..comparison import json_safe
 from ..core import metrics
 from ..core.config import (
     ConfigError,
@@ -31,9 +28,12 @@ from ..core.config import (
     load_controller_settings,
     read_params_file,
 )
-from ..domain import lease_domain
-from ..tick_record import TickRecord
-from ._follow import TickFollower
+from ..core.trace import TickRecord
+from ..launch import processes
+from ..launch.domain import lease_domain
+from ..launch.follow import TickFollower
+from ..report.analysis import column, tracking_samples
+from ..report.comparison import json_safe
 
 START_TIMEOUT = 120.0
 """Wall seconds allowed for the controller to build its solver and appear."""

@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .. import comparison, plots
 from ..core.config import ConfigError, load_controller_settings, load_sim_settings
 from ..core.experiment import ClosedLoopLog, run_closed_loop
 from ..core.metrics import euclidean_errors
 from ..core.reference import TimedPath
+from ..report import comparison, plots
 
 METHODS = ("kideepc", "deepc", "nmpc")
 

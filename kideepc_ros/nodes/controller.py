@@ -8,8 +8,8 @@ Topics:
     built-in reference; the poses' header stamps give the timing), ``cmd_vel`` (out,
     ``geometry_msgs/Twist``), ``~/predicted_path`` and ``~/reference_path`` (out,
     ``nav_msgs/Path``, poses k = 0..N, only built while subscribed), ``/diagnostics`` (out, one
-    :data:`~kideepc_ros.tick_record.STATUS_NAME` status a tick holding a
-    :class:`~kideepc_ros.tick_record.TickRecord`).
+    :data:`~kideepc_ros.core.trace.STATUS_NAME` status a tick holding a
+    :class:`~kideepc_ros.core.trace.TickRecord`).
 
 Ticks come from a timer of period Ts on the node's clock. ``clock_mode: wall``: each tick
 uses the newest odometry and records its age; the timer is phase-locked to regular odometry
@@ -48,7 +48,7 @@ from rclpy.timer import Timer
 from ..core.config import ControllerSettings
 from ..core.controller import RESYNC, RecedingHorizonController, StepResult
 from ..core.reference import TimedPath
-from ..tick_record import STATUS_NAME, TickRecord
+from ..core.trace import STATUS_NAME, TickRecord
 from . import messages
 from .common import declare_settings, run_node
 from .path_cdr import PathPublisher

@@ -21,7 +21,7 @@ from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.metrics import euclidean_errors
-from ..tick_record import STATUS_NAME, TickRecord
+from ..core.trace import STATUS_NAME, TickRecord
 
 PROGRESS_PERIOD = 5.0
 """Wall seconds between two progress lines."""

@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from .bag import bag_topics, read_messages
-from .core.metrics import euclidean_errors, summarize, timing_ms
-from .tick_record import STATUS_NAME, TickRecord
+from ..bag import bag_topics, read_messages
+from ..core.metrics import euclidean_errors, summarize, timing_ms
+from ..core.trace import STATUS_NAME, TickRecord
 
 DIAGNOSTICS, ODOM, CMD_VEL = "/diagnostics", "/odom", "/cmd_vel"
 REFERENCE_PATH = "/controller/reference_path"

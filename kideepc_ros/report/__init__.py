@@ -1,0 +1,6 @@
+"""Reporting: a run's figures from bags, comparison tables and the paper's plots.
+
+- :mod:`.analysis`    bags -> :class:`~kideepc_ros.core.trace.Trace` (diagnostics or raw topics)
+- :mod:`.comparison`  runs side by side with the paper's figures (markdown and JSON)
+- :mod:`.plots`       Fig. 1 (tracking) and Fig. 2 (inputs) from traces
+"""
