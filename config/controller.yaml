@@ -63,7 +63,9 @@ controller:
     warmup_iterations: 10
     # failed solves in a row served from the shifted previous plan before commanding zero. [integer] unit: -; >= 0, <= 1000
     max_consecutive_failures: 5
-    # odometry older than this stops the robot. [double] unit: s; > 0.0
+    # odometry older than this (by stamp or by receive time) stops the robot. [double] unit: s; > 0.0
     odom_timeout: 0.25
+    # odometry stamped further than this ahead of the tick is refused (clock offset allowance). [double] unit: s; >= 0.0, <= 1.0
+    odom_future_tolerance: 0.05
     # wall: 20 Hz wall timer; sim: ROS time from /clock (set use_sim_time too). [string] unit: -; one of wall|sim
     clock_mode: wall

@@ -112,7 +112,7 @@ def synthetic_records(method: str = "kideepc", collect: int = 20, track: int = 2
 def expected_metrics(records: Sequence[TickRecord], method: str) -> dict[str, Any]:
     """core.metrics.summarize over the tracking ticks, computed without the report package."""
     ticks = [r for r in records if r.phase == "tracking"]
-    return metrics.summarize(
+    return metrics.error_metrics(
         method, np.array([[r.x, r.y] for r in ticks]),
         np.array([[r.ref_x, r.ref_y] for r in ticks]),
         np.array([[r.u_v, r.u_omega] for r in ticks]),

@@ -30,10 +30,9 @@ from rclpy.signals import SignalHandlerOptions
 from kideepc_ros.core import metrics
 from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.experiment import run_closed_loop
-from kideepc_ros.core.trace import STATUS_NAME, TickRecord
+from kideepc_ros.core.trace import STATUS_NAME, TickRecord, Trace
 from kideepc_ros.launch import processes
 from kideepc_ros.launch.domain import lease_domain
-from kideepc_ros.report.analysis import tracking_samples
 
 MATCH_TIMEOUT = 10.0
 """Wall seconds to wait for publisher/subscriber matching."""
@@ -201,13 +200,11 @@ def run_node_briefly(name: str, *params: str, timeout: float = 60.0) -> subproce
 
 def tracking_summary(records: list[TickRecord], method: str, steps: int) -> dict[str, Any]:
     """core.metrics summary of the first ``steps`` tracking ticks of diagnostics records."""
-    samples = tracking_samples(records, steps)
-    return metrics.summarize(method, samples.positions, samples.reference, samples.inputs,
-                             samples.failures, samples.solve_times)
+    return metrics.summarize(Trace(records, method=method), steps)
 
 
 def offline_closed_loop(steps: int, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The core controller and plant in a loop, no ROS: metrics of the first ``steps`` tracking
     steps (run in a spawned process next to the ROS run)."""
     settings = load_controller_settings(overrides=overrides)
-    return run_closed_loop(settings, load_sim_settings(), steps).metrics(settings.method)
+    return metrics.summarize(run_closed_loop(settings, load_sim_settings(), steps))

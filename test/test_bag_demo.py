@@ -16,7 +16,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
 from kideepc_ros.cli import main
-from kideepc_ros.report.analysis import records_from_statuses
+from kideepc_ros.core.trace import records_from_statuses
 
 DURATION = 12.0
 """ROS seconds per demo: the 7.5 s collection, then about 90 tracking steps."""

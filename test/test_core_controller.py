@@ -6,6 +6,7 @@ import pytest
 from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.controller import COLLECTING, RESYNC, TRACKING, RecedingHorizonController
 from kideepc_ros.core.experiment import run_closed_loop
+from kideepc_ros.core.metrics import summarize
 from kideepc_ros.core.plant import SimulatedUGV
 from kideepc_ros.core.solvers import SolveResult
 
@@ -16,30 +17,34 @@ def kideepc_run():
 
 
 def test_kideepc_closed_loop_regression(kideepc_run):
-    metrics = kideepc_run.metrics("kideepc")
-    assert metrics["steps"] == 400
+    metrics = summarize(kideepc_run)
+    assert metrics["method"] == "kideepc" and metrics["steps"] == 400
     assert metrics["solver_failures"] == 0
     assert metrics["mean_error_m"] < 0.005
     assert metrics["max_error_m"] < 0.03
     # Inputs always inside the bounds, states inside theirs during tracking.
+    tracked = kideepc_run.tracking()
     assert np.all(np.abs(kideepc_run.inputs) <= 1.0)
-    assert np.all(kideepc_run.state[:, 3] >= -1e-9) and np.all(kideepc_run.state[:, 3] <= 1.0)
+    assert np.all(tracked.state[:, 3] >= -1e-9) and np.all(tracked.state[:, 3] <= 1.0)
 
 
 def test_nmpc_bound_and_deepc_run():
-    nmpc = run_closed_loop(load_controller_settings(overrides={"method": "nmpc"}),
-                           load_sim_settings(), 300).metrics("nmpc")
+    nmpc = summarize(run_closed_loop(load_controller_settings(overrides={"method": "nmpc"}),
+                                     load_sim_settings(), 300))
     assert nmpc["solver_failures"] == 0 and nmpc["mean_error_m"] < 0.005
-    deepc = run_closed_loop(load_controller_settings(overrides={"method": "deepc"}),
-                            load_sim_settings(), 300).metrics("deepc")
+    deepc = summarize(run_closed_loop(load_controller_settings(overrides={"method": "deepc"}),
+                                      load_sim_settings(), 300))
     assert deepc["steps"] == 300 and np.isfinite(deepc["mean_error_m"])
 
 
 def test_reference_starts_at_the_robot_and_collection_is_the_multisine(kideepc_run):
     settings = load_controller_settings()
-    assert kideepc_run.collection_inputs.shape == (settings.data_length, 2)
-    np.testing.assert_allclose(kideepc_run.reference[0], kideepc_run.state[0, :3], atol=1e-12)
-    assert kideepc_run.time[0] == 0.0
+    phases = [r.phase for r in kideepc_run.records]
+    assert phases[: settings.data_length] == [COLLECTING] * settings.data_length
+    assert kideepc_run.excitation["persistently_exciting"]
+    tracked = kideepc_run.tracking()
+    np.testing.assert_allclose(tracked.reference[0], tracked.state[0, :3], atol=1e-12)
+    assert tracked.time[0] == 0.0 and tracked.records[0].tracking_step == 0
 
 
 def _controller_after_collection(**overrides):

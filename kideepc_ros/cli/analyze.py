@@ -14,8 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from ..bag import BagError
+from ..core.trace import Trace
 from ..report import comparison, plots
-from ..report.analysis import RunSamples, load_bag
+from ..report.analysis import load_bag
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -44,17 +45,13 @@ def labels(paths: list[Path]) -> list[str]:
     return [str(p) for p in paths]
 
 
-def _figures(directory: Path, runs: dict[str, RunSamples]) -> list[Path]:
-    tracked = {name: (s.positions, s.reference, s.time, s.errors) for name, s in runs.items()
-               if s.time.size}
-    driven = {name: (s.time if s.input_time is None else s.input_time, s.inputs)
-              for name, s in runs.items() if len(s.inputs)}
-    written = []
-    if tracked:
-        written.append(plots.fig1_tracking(directory / "fig1_tracking.png", tracked))
-    if driven:
-        written.append(plots.fig2_inputs(directory / "fig2_inputs.png", driven))
-    return written
+def _figures(directory: Path, runs: dict[str, Trace], steps: int | None) -> list[Path]:
+    tracked = {name: trace.tracking(steps) for name, trace in runs.items()}
+    tracked = {name: trace for name, trace in tracked.items() if len(trace)}
+    if not tracked:
+        return []
+    return [plots.fig1_tracking(directory / "fig1_tracking.png", tracked),
+            plots.fig2_inputs(directory / "fig2_inputs.png", tracked)]
 
 
 def _summary(name: str, record: dict[str, Any]) -> str:
@@ -73,12 +70,12 @@ def run(args: argparse.Namespace) -> int:
     if args.steps is not None and args.steps < 1:
         print("kideepc analyze: --steps must be >= 1", file=sys.stderr)
         return 2
-    samples: dict[str, RunSamples] = {}
+    traces: dict[str, Trace] = {}
     records: dict[str, dict[str, Any]] = {}
     failed = 0
     for path, name in zip(args.bags, labels(list(args.bags)), strict=True):
         try:
-            samples[name], records[name] = load_bag(path, args.steps)
+            traces[name], records[name] = load_bag(path, args.steps)
         except BagError as error:
             print(f"kideepc analyze: {error}", file=sys.stderr)
             failed += 1
@@ -92,12 +89,12 @@ def run(args: argparse.Namespace) -> int:
         directory.mkdir(parents=True, exist_ok=True)
         (directory / "metrics.json").write_text(
             json.dumps(comparison.json_safe(records[name]), indent=2) + "\n")
-        _figures(directory, {name: samples[name]})
+        _figures(directory, {name: traces[name]}, args.steps)
         print(f"{_summary(name, records[name])} -> {directory}")
         for note in records[name]["notes"]:
             print(f"  note: {note}")
     if len(records) >= 2:
         _, table = comparison.write(out, records)
-        _figures(out, samples)
+        _figures(out, traces, args.steps)
         print(f"comparison: {table}")
     return 1 if failed else 0

@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from ..core.config import ConfigError, load_controller_settings, load_sim_settings
 from ..core.experiment import run_closed_loop
-from ..core.metrics import timing_ms
+from ..core.metrics import summarize, timing_ms
 from ..report.comparison import json_safe
 
 # OSQP is left out of the defaults: at the paper's weights the condensed Hessian's condition
@@ -105,18 +105,20 @@ def run(args: argparse.Namespace) -> int:
         return 2
     runs = []
     for (method, solver), config in settings.items():
-        with tqdm(total=config.data_length + args.steps, desc=f"{method} {solver}",
+        with tqdm(total=args.steps, desc=f"{method} {solver}",
                   unit="step", disable=args.no_progress, leave=False) as bar:
-            log = run_closed_loop(config, plant, args.steps, progress=bar.update)
-        metrics = log.metrics(method)
+            trace = run_closed_loop(config, plant, args.steps, progress=bar.update)
+        metrics = summarize(trace)
+        tracked = trace.tracking()
         runs.append({
             "method": method, "solver": solver, "steps": metrics["steps"],
-            "build_s": log.build_time, "mean_error_m": metrics["mean_error_m"],
+            "build_s": trace.build_time, "mean_error_m": metrics["mean_error_m"],
             "solver_failures": metrics["solver_failures"],
-            "solve_ms": timing_ms(log.solve_time), "qp_ms": timing_ms(log.qp_time),
-            "work_ms": timing_ms(log.work_time),
+            "solve_ms": metrics["solve_ms"], "qp_ms": timing_ms(tracked.column("qp_ms")[:, 0]
+                                                                 * 1e-3),
+            "work_ms": metrics["work_ms"],
             "period_ms": 1000.0 * config.sample_time,
-            "steps_over_period": int(np.sum(log.work_time > config.sample_time)),
+            "steps_over_period": int(np.sum(tracked.work_time > config.sample_time)),
         })
     for entry in runs:
         reference = next((r for r in runs if r["method"] == entry["method"]

@@ -28,11 +28,10 @@ from ..core.config import (
     load_controller_settings,
     read_params_file,
 )
-from ..core.trace import TickRecord
+from ..core.trace import TickRecord, Trace
 from ..launch import processes
 from ..launch.domain import lease_domain
 from ..launch.follow import TickFollower
-from ..report.analysis import column, tracking_samples
 from ..report.comparison import json_safe
 
 START_TIMEOUT = 120.0
@@ -203,10 +202,9 @@ def _report(settings: ControllerSettings, clock: str, duration: float, out: Path
     records: list[TickRecord] = outcome["records"]
     active = [r for r in records if r.phase != "stopped"]
     end = active[0].stamp + duration - 0.5 * settings.sample_time if active else math.inf
-    run = [r for r in records if r.stamp < end]
-    samples = tracking_samples(run)
-    summary = metrics.summarize(settings.method, samples.positions, samples.reference,
-                                samples.inputs, samples.failures, samples.solve_times)
+    trace = Trace([r for r in records if r.stamp < end], method=settings.method)
+    summary = metrics.summarize(trace)
+    run = trace.records
     last = run[-1] if run else TickRecord()
     expected = round((run[-1].stamp - run[0].stamp) / settings.sample_time) + 1 if run else 0
     bag = out / "bag"
@@ -217,9 +215,8 @@ def _report(settings: ControllerSettings, clock: str, duration: float, out: Path
         "ticks": len(run), "ticks_expected": expected, "tracking_ticks": summary["steps"],
         "mean_error_m": summary["mean_error_m"], "metrics": summary,
         "failures": last.failures, "solve_ms": summary["solve_ms"],
-        "work_ms": metrics.timing_ms(samples.work_times),
-        "work_ms_all_ticks": metrics.timing_ms(column(run, "work_ms")[:, 0] * 1e-3),
-        "jitter_ms": metrics.timing_ms(column(run, "jitter_ms")[:, 0] * 1e-3),
+        "work_ms": summary["work_ms"], "jitter_ms": summary["jitter_ms"],
+        "work_ms_all_ticks": metrics.timing_ms(trace.work_time),
         "deadline_misses": last.deadline_misses, "stamp_mismatches": last.stamp_mismatches,
         "stale_odom": last.stale_odom, "pe_rank": [last.pe_rank, last.pe_required],
         "exit_codes": outcome["exit_codes"],

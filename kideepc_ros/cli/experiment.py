@@ -16,9 +16,10 @@ import numpy as np
 from tqdm import tqdm
 
 from ..core.config import ConfigError, load_controller_settings, load_sim_settings
-from ..core.experiment import ClosedLoopLog, run_closed_loop
-from ..core.metrics import euclidean_errors
+from ..core.experiment import run_closed_loop
+from ..core.metrics import summarize
 from ..core.reference import TimedPath
+from ..core.trace import Trace
 from ..report import comparison, plots
 
 METHODS = ("kideepc", "deepc", "nmpc")
@@ -63,19 +64,19 @@ def _read_waypoints(path: Path) -> TimedPath:
         raise ConfigError(f"{path}: {error}") from error
 
 
-def _save_run(directory: Path, method: str, log: ClosedLoopLog, metrics: dict) -> None:
+def _save_run(directory: Path, method: str, trace: Trace, metrics: dict) -> None:
     directory.mkdir(parents=True, exist_ok=True)
     (directory / "metrics.json").write_text(json.dumps(comparison.json_safe(metrics),
                                                        indent=2) + "\n")
-    np.savez_compressed(directory / "log.npz", time=log.time, state=log.state,
-                        reference=log.reference, inputs=log.inputs, success=log.success,
-                        solve_time=log.solve_time, work_time=log.work_time,
-                        collection_inputs=log.collection_inputs)
-    errors = euclidean_errors(log.state, log.reference)
-    plots.fig1_tracking(directory / "fig1_tracking.png",
-                        {method: (log.state[:, :2], log.reference[:, :2], log.time, errors)},
+    tracked = trace.tracking()
+    collection = trace.select([r.phase == "collecting" for r in trace.records])
+    np.savez_compressed(directory / "log.npz", time=tracked.time, state=tracked.state,
+                        reference=tracked.reference, inputs=tracked.inputs,
+                        success=~tracked.failures, solve_time=tracked.solve_time,
+                        work_time=tracked.work_time, collection_inputs=collection.inputs)
+    plots.fig1_tracking(directory / "fig1_tracking.png", {method: tracked},
                         title=f"Tracking performance ({method})")
-    plots.fig2_inputs(directory / "fig2_inputs.png", {method: (log.time, log.inputs)},
+    plots.fig2_inputs(directory / "fig2_inputs.png", {method: tracked},
                       title=f"Control signals ({method})")
 
 
@@ -107,17 +108,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"kideepc experiment: {error}", file=sys.stderr)
         return 2
     results: dict[str, dict] = {}
-    logs: dict[str, ClosedLoopLog] = {}
+    traces: dict[str, Trace] = {}
     for method in methods:
-        total = settings[method].data_length + args.steps
-        with tqdm(total=total, desc=method, unit="step", disable=args.no_progress,
+        with tqdm(total=args.steps, desc=method, unit="step", disable=args.no_progress,
                   leave=False) as bar:
-            log = run_closed_loop(settings[method], plant, args.steps, reference, bar.update)
-        metrics = log.metrics(method)
+            trace = run_closed_loop(settings[method], plant, args.steps, reference, bar.update)
+        metrics = summarize(trace)
         metrics["solver"] = settings[method].solver
-        metrics["build_s"] = log.build_time
-        results[method], logs[method] = metrics, log
-        _save_run(args.out / method, method, log, metrics)
+        results[method], traces[method] = metrics, trace
+        _save_run(args.out / method, method, trace, metrics)
         pe = metrics["excitation"]
         print(f"{method:8s} collection: PE rank {pe['rank']}/{pe['required']} "
               f"(order {pe['order']})")
@@ -127,11 +126,8 @@ def run(args: argparse.Namespace) -> int:
               f"ms p99 {metrics['solve_ms']['p99']:.2f} ms")
     if len(methods) > 1:
         comparison.write(args.out, results)
-        plots.fig1_tracking(args.out / "fig1_tracking.png",
-                            {m: (lg.state[:, :2], lg.reference[:, :2], lg.time,
-                                 euclidean_errors(lg.state, lg.reference))
-                             for m, lg in logs.items()})
-        plots.fig2_inputs(args.out / "fig2_inputs.png",
-                          {m: (lg.time, lg.inputs) for m, lg in logs.items()})
+        tracked = {m: trace.tracking() for m, trace in traces.items()}
+        plots.fig1_tracking(args.out / "fig1_tracking.png", tracked)
+        plots.fig2_inputs(args.out / "fig2_inputs.png", tracked)
         print(f"comparison: {args.out / 'comparison.md'}")
     return 0

@@ -24,8 +24,9 @@ from .model import N_INPUT, N_KIN, N_STATE
 from .problems import StepData, build_problem
 from .reference import TimedPath, builtin_reference
 from .solvers import BufferedFunction, build_solver
+from .trace import Phase
 
-COLLECTING, TRACKING, RESYNC = "collecting", "tracking", "resync"
+COLLECTING, TRACKING, RESYNC = Phase.COLLECTING, Phase.TRACKING, Phase.RESYNC
 
 
 @dataclass

@@ -1,92 +1,62 @@
-"""Offline closed loop: the receding-horizon controller against the simulated UGV, no ROS.
+"""Offline closed loop: the supervised controller against the simulated UGV, no ROS.
 
-The same :class:`~kideepc_ros.core.controller.RecedingHorizonController` and
-:class:`~kideepc_ros.core.plant.SimulatedUGV` that the ROS nodes wrap, stepped in one process.
+The same :class:`~kideepc_ros.core.supervisor.Supervisor` (and so the same
+:class:`~kideepc_ros.core.controller.RecedingHorizonController`) and the same
+:class:`~kideepc_ros.core.plant.SimulatedUGV` that the ROS nodes wrap, stepped in one process
+on a lock-stepped clock: each tick's odometry is stamped with the tick's time.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
 from .config import ControllerSettings, SimSettings
 from .controller import RecedingHorizonController
 from .excitation import excitation_report
-from .metrics import summarize
 from .plant import SimulatedUGV
 from .reference import TimedPath
-
-
-@dataclass
-class ClosedLoopLog:
-    """Per-step record of the tracking phase of a closed-loop run (n tracking steps).
-
-    Attributes:
-        time: time since tracking started (s), (n,).
-        state: true plant state at each step, (n, 5).
-        reference: reference pose at each step, (n, 3).
-        inputs: command applied, (n, 2).
-        success: solver success flags, (n,).
-        solve_time: solver wall time (s), (n,).
-        qp_time: of which inside the QP solver (s), (n,).
-        work_time: whole controller step (s), (n,).
-        collection_inputs: inputs of the collection phase, (T, 2).
-        build_time: problem + solver build time (s).
-        excitation: PE check of the collected inputs (order L + n, rank, required).
-    """
-
-    time: np.ndarray
-    state: np.ndarray
-    reference: np.ndarray
-    inputs: np.ndarray
-    success: np.ndarray
-    solve_time: np.ndarray
-    qp_time: np.ndarray
-    work_time: np.ndarray
-    collection_inputs: np.ndarray
-    build_time: float
-    excitation: dict
-
-    def metrics(self, method: str) -> dict:
-        """The ``metrics.json`` record of this run (plus the collection's PE check)."""
-        record = summarize(method, self.state[:, :2], self.reference[:, :2], self.inputs,
-                           ~self.success, self.solve_time)
-        record["excitation"] = self.excitation
-        return record
+from .supervisor import OdomSample, Supervisor
+from .trace import Phase, TickRecord, Trace
 
 
 def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, steps: int,
                     reference: TimedPath | None = None,
-                    progress: Callable[[int], None] | None = None) -> ClosedLoopLog:
+                    progress: Callable[[int], None] | None = None) -> Trace:
     """Collect T samples with the multi-sine, then track for ``steps`` steps.
 
     Args:
         settings: controller settings.
         plant_settings: simulated UGV settings (its Ts should equal the controller's).
-        steps: number of tracking steps (the paper's Num = 5000).
+        steps: number of tracking steps (the paper's Num = 5000), resync steps included.
         reference: optional reference path (default: the settings' built-in one).
-        progress: called with 1 after every step (e.g. a tqdm bar's ``update``).
+        progress: called with 1 after every tracking step (e.g. a tqdm bar's ``update``).
+
+    Returns:
+        The run's trace: every tick's record, with the true plant state as ``truth``.
     """
-    controller = RecedingHorizonController(settings, reference)
+    supervisor = Supervisor(settings, RecedingHorizonController(settings, reference))
     plant = SimulatedUGV(plant_settings)
-    rows: list[tuple] = []
+    records: list[TickRecord] = []
+    truth: list[np.ndarray] = []
     collection: list[np.ndarray] = []
-    while len(rows) < steps:
-        result = controller.step(plant.measure())
-        if result.tracking_step >= 0:  # tracking or resync
-            rows.append((result.tracking_step * settings.sample_time, plant.state.copy(),
-                         result.reference_pose, result.u, result.success, result.solve_time,
-                         result.qp_time, result.work_time))
-        else:
-            collection.append(result.u)
-        plant.step(result.u)
-        if progress is not None:
-            progress(1)
-    time, state, ref, u, success, solve, qp, work = (np.array(c) for c in
-                                                     zip(*rows, strict=True))
-    collection_inputs = np.array(collection)
-    return ClosedLoopLog(time, state, ref, u, success.astype(bool), solve, qp, work,
-                         collection_inputs, controller.build_time,
-                         excitation_report(collection_inputs, controller.pe_order))
+    tracked = 0
+    while tracked < steps:
+        now = len(records) * settings.sample_time
+        supervisor.add_odometry(OdomSample(now, plant.measure(), now))
+        output = supervisor.finish(supervisor.tick(now))
+        records.append(output.record)
+        truth.append(plant.state.copy())
+        if output.record.phase == Phase.COLLECTING:
+            collection.append(output.command)
+        elif output.record.tracking_step >= 0:
+            tracked += 1
+            if progress is not None:
+                progress(1)
+        plant.step(output.command)
+    pe_order = supervisor.core.pe_order
+    excitation = (excitation_report(np.array(collection), pe_order)
+                  if len(collection) > pe_order else {})
+    return Trace(records, np.array(truth).reshape(-1, 5), settings.method,
+                 supervisor.core.build_time, excitation)

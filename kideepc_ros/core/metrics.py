@@ -1,11 +1,14 @@
 """Metrics of a closed-loop run: the paper's Euclidean error, solver failures, smoothness of
-the inputs and timing statistics. Offline runs and bags are summarised by the same code."""
+the inputs and timing statistics. Offline runs, live runs and bags are all summarised by
+:func:`summarize` from a :class:`~kideepc_ros.core.trace.Trace`."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
+
+from .trace import COUNTERS, Phase, Trace
 
 
 def euclidean_errors(positions: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -32,7 +35,7 @@ def mean_abs_du(inputs: np.ndarray) -> float:
     return float(np.mean(np.abs(np.diff(inputs, axis=0))))
 
 
-def summarize(method: str, positions: np.ndarray, reference: np.ndarray, inputs: np.ndarray,
+def error_metrics(method: str, positions: np.ndarray, reference: np.ndarray, inputs: np.ndarray,
               failures: np.ndarray, solve_times: np.ndarray) -> dict[str, Any]:
     """The ``metrics.json`` record of a tracking run.
 
@@ -55,3 +58,40 @@ def summarize(method: str, positions: np.ndarray, reference: np.ndarray, inputs:
         "mean_abs_du": mean_abs_du(inputs),
         "solve_ms": timing_ms(solve_times),
     }
+
+
+def summarize(trace: Trace, steps: int | None = None) -> dict[str, Any]:
+    """The ``metrics.json`` record of a run, over its tracking ticks.
+
+    Keys: those of :func:`error_metrics`, plus ``work_ms`` and ``jitter_ms`` (tracking ticks,
+    ms), the counters since start (deadline misses, stamp mismatches, stopped ticks), the tick
+    counts per phase, fallbacks, and the trace's notes and excitation check.
+
+    Args:
+        trace: the run.
+        steps: only the first ``steps`` tracking steps (e.g. the paper's 5000).
+    """
+    tracked = trace.tracking(steps)
+    finite = np.all(np.isfinite(np.hstack([tracked.positions, tracked.reference[:, :2]])),
+                    axis=1) if len(tracked) else np.zeros(0, dtype=bool)
+    notes = list(trace.notes)
+    if not finite.all():
+        notes.append(f"{int(np.sum(~finite))} tracking ticks without a finite position or "
+                     "reference left out")
+        tracked = tracked.select(finite)
+    if not len(tracked):
+        notes.append("no tracking steps: error metrics unavailable")
+    record = error_metrics(trace.method, tracked.positions, tracked.reference[:, :2],
+                           tracked.inputs, tracked.failures, tracked.solve_time)
+    record["work_ms"] = timing_ms(tracked.work_time)
+    record["jitter_ms"] = timing_ms(tracked.jitter_time)
+    record.update({name: trace.counter(name) for name in COUNTERS})
+    record.update(ticks=len(trace), resync_ticks=trace.phase_count(Phase.RESYNC),
+                  stopped_ticks=trace.phase_count(Phase.STOPPED),
+                  fallbacks=int(sum(r.fallback for r in tracked.records)))
+    if trace.excitation:
+        record["excitation"] = dict(trace.excitation)
+    if np.isfinite(trace.build_time):
+        record["build_s"] = trace.build_time
+    record["notes"] = notes
+    return record

@@ -21,7 +21,7 @@ from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.metrics import euclidean_errors
-from ..core.trace import STATUS_NAME, TickRecord
+from ..core.trace import TickRecord, records_from_statuses
 
 PROGRESS_PERIOD = 5.0
 """Wall seconds between two progress lines."""
@@ -53,10 +53,7 @@ class TickFollower:
         return self.subscription.get_publisher_count() > 0
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        for status in msg.status:
-            if status.name == STATUS_NAME:
-                self.records.append(TickRecord.from_values(
-                    [(kv.key, kv.value) for kv in status.values]))
+        self.records += records_from_statuses([msg])
 
     def _problem(self, children: dict[str, subprocess.Popen]) -> str:
         if self._stop:

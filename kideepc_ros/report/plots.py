@@ -1,4 +1,4 @@
-"""The paper's figures from numpy arrays, several runs per figure (no pyplot, no display).
+"""The paper's figures from traces, several runs per figure (no pyplot, no display).
 
 Fig. 1 (tracking performance): the trajectories against the reference in the plane, and the
 Euclidean error over time. Fig. 2 (control signals): ``u_v`` and ``u_omega`` over time. Used by
@@ -13,11 +13,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-TrackingRun = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
-"""(positions (n, 2) m, reference (n, 2) m, time (n,) s, Euclidean errors (n,) m)."""
-
-InputsRun = tuple[np.ndarray, np.ndarray]
-"""(time (n,) s, inputs (n, 2): u_v, u_omega)."""
+from ..core.trace import Trace
 
 
 def _save(figure: Figure, path: Path) -> Path:
@@ -27,20 +23,26 @@ def _save(figure: Figure, path: Path) -> Path:
     return path
 
 
-def _same_reference(runs: Mapping[str, TrackingRun]) -> bool:
-    refs = [np.asarray(r[1]) for r in runs.values()]
+def _same_reference(runs: Mapping[str, Trace]) -> bool:
+    refs = [run.reference[:, :2] for run in runs.values()]
     return all(r.shape == refs[0].shape and np.allclose(r, refs[0], equal_nan=True)
                for r in refs[1:])
 
 
-def fig1_tracking(path: Path, runs: Mapping[str, TrackingRun],
+def fig1_tracking(path: Path, runs: Mapping[str, Trace],
                   title: str = "Tracking performance") -> Path:
-    """Fig. 1: trajectory vs reference (left) and Euclidean error over time (right)."""
+    """Fig. 1: trajectory vs reference (left) and Euclidean error over time (right).
+
+    Args:
+        path: PNG to write.
+        runs: name -> the tracking ticks of a run (:meth:`Trace.tracking`).
+        title: figure title.
+    """
     figure = Figure(figsize=(11.0, 4.5), layout="constrained")
     plane, error = figure.subplots(1, 2, width_ratios=(1.0, 1.3))
     shared = _same_reference(runs)
-    for index, (name, (positions, reference, time, errors)) in enumerate(runs.items()):
-        positions, reference = np.asarray(positions), np.asarray(reference)
+    for index, (name, run) in enumerate(runs.items()):
+        positions, reference, time, errors = run.positions, run.reference, run.time, run.errors
         if not shared or index == 0:
             plane.plot(reference[:, 0], reference[:, 1], "k--", linewidth=1.2,
                        label="reference" if shared else f"reference ({name})")
@@ -57,13 +59,13 @@ def fig1_tracking(path: Path, runs: Mapping[str, TrackingRun],
     return _save(figure, path)
 
 
-def fig2_inputs(path: Path, runs: Mapping[str, InputsRun],
+def fig2_inputs(path: Path, runs: Mapping[str, Trace],
                 title: str = "Control signals") -> Path:
-    """Fig. 2: ``u_v`` (top) and ``u_omega`` (bottom) over time."""
+    """Fig. 2: ``u_v`` (top) and ``u_omega`` (bottom) over time, one line per run."""
     figure = Figure(figsize=(9.0, 5.5), layout="constrained")
     axes = figure.subplots(2, 1, sharex=True)
-    for name, (time, inputs) in runs.items():
-        inputs = np.asarray(inputs)
+    for name, run in runs.items():
+        time, inputs = run.time, run.inputs
         for channel, ax in enumerate(axes):
             ax.plot(time, inputs[:, channel], linewidth=1.0, label=name)
     for ax, label in zip(axes, ("$u_v$", r"$u_\omega$"), strict=True):

@@ -1,0 +1,267 @@
+"""One call per control tick: odometry checks, gaps, counters and health around Algorithm 1.
+
+:class:`Supervisor` is what the ``controller`` node and the offline loop both run. The node
+hands it each odometry sample as it arrives (:meth:`Supervisor.add_odometry`) and calls
+:meth:`Supervisor.tick` at each tick of its clock; it gets back the command to publish, the
+tick's :class:`~kideepc_ros.core.trace.TickRecord` and a health level with its message. No
+ROS here: every safety rule below is a plain function of times and numbers, tested without
+starting a node.
+
+Safety rules (each tick):
+
+- No odometry yet, odometry that is not finite, older than ``odom_timeout`` by its stamp or
+  by the time it was received, or stamped more than ``odom_future_tolerance`` ahead of the
+  tick: zero command, phase ``stopped``, WARN, and nothing enters the data window; the first
+  such tick of a gap calls :meth:`RecedingHorizonController.mark_gap`, so the initial window
+  is rebuilt from fresh samples (``resync``) before the next solve.
+- Lock-stepped clock (``clock_mode: sim``): a tick at time t must use the odometry stamped t
+  (within Ts/2); another stamp counts a stamp mismatch (WARN) and is used as it is.
+- Wall clock: the state is the newest odometry carried forward to the tick time with the
+  unicycle model (pose) and held velocities, so the data pairs ``(u_k, x_k)`` are on the
+  controller's own tick grid whatever the odometry's rate and phase; the age is recorded. A
+  tick with no odometry newer than the previous tick's counts a stamp mismatch (WARN).
+- A failed solve: WARN (shifted previous plan), ERROR once the zero command takes over.
+- Tick work longer than Ts: a deadline miss (WARN), counted, never queued.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import ControllerSettings
+from .controller import RecedingHorizonController, StepResult
+from .model import N_INPUT
+from .reference import TimedPath
+from .trace import Health, Phase, TickRecord
+
+PE_RANK_TICKS = 20
+"""Ticks between two PE-rank evaluations (an SVD of the input Hankel); it is also evaluated
+whenever the phase changes (e.g. when tracking starts)."""
+
+
+@dataclass(frozen=True)
+class OdomSample:
+    """One odometry message as numbers.
+
+    Attributes:
+        stamp: header stamp (s of ROS time).
+        state: ``[p_x, p_y, yaw, v, omega]`` (m, m, rad, m/s, rad/s), shape (5,).
+        received: when it arrived, on the same clock as the ticks (s); NaN if unknown.
+    """
+
+    stamp: float
+    state: np.ndarray
+    received: float = math.nan
+
+
+@dataclass
+class TickOutput:
+    """What one tick decided.
+
+    Attributes:
+        command: ``[u_v, u_omega]`` to publish, finite and within the input bounds.
+        record: the tick's record (counters included once :meth:`Supervisor.finish` ran).
+        result: the controller's step result (plans for the paths), None when stopped.
+        notes: (level, text) of everything that deserves a diagnostic.
+        level, message: the diagnostic, set by :meth:`Supervisor.finish`.
+    """
+
+    command: np.ndarray
+    record: TickRecord
+    result: StepResult | None = None
+    notes: list[tuple[Health, str]] = field(default_factory=list)
+    level: Health = Health.OK
+    message: str = ""
+    started: float = 0.0
+
+
+def carried_forward(state: np.ndarray, seconds: float) -> np.ndarray:
+    """The state ``seconds`` later under the unicycle model with v and omega held.
+
+    Args:
+        state: ``[p_x, p_y, theta, v, omega]`` (5,).
+        seconds: how far ahead (s), >= 0; 0 returns a copy.
+    """
+    out = np.array(state, dtype=float)
+    if seconds <= 0.0:
+        return out
+    v, omega = out[3], out[4]
+    heading = out[2] + 0.5 * omega * seconds  # midpoint heading: exact for straight lines
+    out[0] += seconds * v * math.cos(heading)
+    out[1] += seconds * v * math.sin(heading)
+    out[2] += seconds * omega
+    return out
+
+
+class Supervisor:
+    """Odometry in, command and tick record out: Algorithm 1 with its safety rules.
+
+    Args:
+        settings: validated controller settings (``clock_mode`` picks the stamp rule).
+        controller: the receding-horizon controller; built from ``settings`` if omitted.
+    """
+
+    def __init__(self, settings: ControllerSettings,
+                 controller: RecedingHorizonController | None = None) -> None:
+        self.settings = settings
+        self.core = controller or RecedingHorizonController(settings)
+        self.lockstep = settings.clock_mode == "sim"
+        self._odom: OdomSample | None = None
+        self._used_stamp: float | None = None
+        self._had_odom = False
+        self._in_gap = False
+        self.ticks = 0
+        self.stale_odom = 0
+        self.stamp_mismatches = 0
+        self.deadline_misses = 0
+        self._pe = (0, self.core.pe_order * N_INPUT)
+        self._pe_tick = -PE_RANK_TICKS
+        self._pe_phase = ""
+
+    # ------------------------------------------------------------------------- inputs
+    def add_odometry(self, sample: OdomSample) -> None:
+        """The newest odometry sample (used by the next tick)."""
+        self._odom = sample
+
+    def set_reference(self, reference: TimedPath) -> None:
+        """Follow ``reference`` from the next tracking step on."""
+        self.core.set_reference(reference)
+
+    def mark_gap(self) -> None:
+        """The samples before and after now do not join up (e.g. ROS time jumped back)."""
+        self.core.mark_gap()
+        self._used_stamp = None
+
+    # --------------------------------------------------------------------------- tick
+    def tick(self, now: float, jitter: float = 0.0) -> TickOutput:
+        """One control step at time ``now`` (s, the clock of the stamps).
+
+        Args:
+            now: the tick's time (s).
+            jitter: how late the tick started against its schedule (s), for the record.
+        """
+        started = time.perf_counter()
+        settings = self.settings
+        record = TickRecord(stamp=now, method=settings.method, jitter_ms=1e3 * jitter)
+        output = TickOutput(np.zeros(N_INPUT), record, started=started)
+        problem, mismatch = self._check_odometry(now, record)
+        self.stamp_mismatches += mismatch
+        if problem:
+            record.phase = Phase.STOPPED.value
+            if self._odom is not None:
+                record.x, record.y, record.theta, record.v, record.omega = (
+                    float(v) for v in self._odom.state)
+            if self._had_odom:
+                self.stale_odom += 1
+                if not self._in_gap:
+                    self.core.mark_gap()
+                    self._in_gap = True
+            self._used_stamp = None
+            output.notes.append((Health.WARN, f"stopped: {problem}"))
+        else:
+            odom = self._odom
+            self._had_odom, self._in_gap = True, False
+            self._used_stamp = odom.stamp
+            ahead = 0.0 if self.lockstep else max(0.0, now - odom.stamp)
+            state = self.core.unwrap(carried_forward(odom.state, ahead))
+            result = self.core.step(state)
+            output.result = result
+            output.command = result.u
+            _fill(record, state, result)
+            output.notes += self._assess(result)
+        if mismatch:
+            expected = "the tick time" if self.lockstep else "newer than the previous tick's"
+            output.notes.append((Health.WARN, f"odometry stamp {record.odom_stamp:.3f} s is "
+                                 f"not {expected} (tick at {now:.3f} s)"))
+        record.tracking_step = self.core.tracking_step
+        record.u_v, record.u_omega = float(output.command[0]), float(output.command[1])
+        self._update_pe_rank(record)
+        return output
+
+    def finish(self, output: TickOutput, work_time: float | None = None) -> TickOutput:
+        """Close the tick: work time (s, default: since :meth:`tick` started), deadline check,
+        counters and the diagnostic level and message."""
+        record, settings = output.record, self.settings
+        work = time.perf_counter() - output.started if work_time is None else work_time
+        late = work > settings.sample_time
+        self.deadline_misses += late
+        self.ticks += 1
+        record.work_ms = 1e3 * work
+        record.failures = self.core.failures
+        record.consecutive_failures = self.core.consecutive_failures
+        record.deadline_misses = self.deadline_misses
+        record.stamp_mismatches = self.stamp_mismatches
+        record.stale_odom = self.stale_odom
+        notes = list(output.notes)
+        if late:
+            notes.append((Health.WARN, f"tick work {record.work_ms:.1f} ms > period "
+                          f"{1e3 * settings.sample_time:.0f} ms"))
+        if notes:
+            output.level = max(level for level, _ in notes)
+            output.message = "; ".join(text for _, text in notes)
+        elif record.phase == Phase.COLLECTING:
+            output.message = f"collecting data {self.core.data.count}/{settings.data_length}"
+        else:
+            output.message = record.phase
+        return output
+
+    # ---------------------------------------------------------------------- the rules
+    def _check_odometry(self, now: float, record: TickRecord) -> tuple[str, bool]:
+        """Why the odometry cannot be used ('' if it can) and, if it can, whether it is not
+        the odometry this tick expects (a stamp mismatch)."""
+        odom, settings = self._odom, self.settings
+        if odom is None:
+            return "no odometry yet", False
+        age = now - odom.stamp
+        record.odom_stamp = odom.stamp
+        record.odom_age_ms = 1e3 * age
+        if not np.all(np.isfinite(odom.state)):
+            return "odometry is not finite", False
+        if -age > settings.odom_future_tolerance:
+            return (f"odometry is stamped {-age:.3f} s ahead of the tick "
+                    f"(odom_future_tolerance {settings.odom_future_tolerance} s)"), False
+        received_age = now - odom.received if math.isfinite(odom.received) else age
+        if max(age, received_age) > settings.odom_timeout:
+            return (f"odometry is {max(age, received_age):.3f} s old (odom_timeout "
+                    f"{settings.odom_timeout} s)"), False
+        half = 0.5 * settings.sample_time
+        if self.lockstep:
+            return "", abs(age) > half
+        return "", self._used_stamp is not None and odom.stamp <= self._used_stamp
+
+    def _assess(self, result: StepResult) -> list[tuple[Health, str]]:
+        if result.phase == Phase.RESYNC:
+            return [(Health.WARN, "resync: rebuilding the initial window after a gap in the "
+                     "odometry")]
+        if result.solved and not result.success:
+            if self.core.consecutive_failures > self.settings.max_consecutive_failures:
+                return [(Health.ERROR, f"{self.core.consecutive_failures} failed solves in a "
+                         f"row ({result.status}): zero command")]
+            return [(Health.WARN, f"solve failed ({result.status}): shifted previous plan")]
+        return []
+
+    def _update_pe_rank(self, record: TickRecord) -> None:
+        """PE rank of the data window: when the phase changes, else every PE_RANK_TICKS."""
+        due = self.ticks - self._pe_tick >= PE_RANK_TICKS
+        if self.core.data.count and (due or record.phase != self._pe_phase):
+            self._pe = self.core.pe_rank()
+            self._pe_tick = self.ticks
+            self._pe_phase = record.phase
+        record.pe_rank, record.pe_required = self._pe
+
+
+def _fill(record: TickRecord, state: np.ndarray, result: StepResult) -> None:
+    """Copy a controller step into the tick record."""
+    record.phase = str(result.phase)
+    record.x, record.y, record.theta, record.v, record.omega = (float(v) for v in state)
+    record.ref_x, record.ref_y, record.ref_theta = (float(v) for v in result.reference_pose)
+    record.solved, record.success = result.solved, result.success
+    record.fallback, record.status = result.fallback, result.status
+    record.iterations = int(result.iterations)
+    record.solve_ms = 1e3 * result.solve_time
+    record.qp_ms = 1e3 * result.qp_time
+    record.slack_norm = float(result.slack_norm)

@@ -1,0 +1,155 @@
+"""Supervisor: every safety rule of a tick, without ROS."""
+
+import math
+
+import numpy as np
+import pytest
+
+from kideepc_ros.core.config import load_controller_settings, load_sim_settings
+from kideepc_ros.core.plant import SimulatedUGV
+from kideepc_ros.core.solvers import SolveResult
+from kideepc_ros.core.supervisor import OdomSample, Supervisor, carried_forward
+from kideepc_ros.core.trace import Health, Phase
+
+TS = 0.05
+
+
+def _supervisor(**overrides):
+    return Supervisor(load_controller_settings(overrides=overrides))
+
+
+def _run(supervisor, plant, ticks, start=0, odom=None):
+    """``ticks`` lock-stepped ticks from tick ``start``; odom(k, now) may replace the sample."""
+    outputs = []
+    for k in range(start, start + ticks):
+        now = k * TS
+        sample = OdomSample(now, plant.measure(), now) if odom is None else odom(k, now)
+        if sample is not None:
+            supervisor.add_odometry(sample)
+        output = supervisor.finish(supervisor.tick(now))
+        outputs.append(output)
+        plant.step(output.command)
+    return outputs
+
+
+@pytest.fixture
+def tracking():
+    """A supervisor (lock-stepped) that has collected its data and tracks."""
+    supervisor = _supervisor(clock_mode="sim")
+    plant = SimulatedUGV(load_sim_settings())
+    ticks = supervisor.settings.data_length + 3
+    outputs = _run(supervisor, plant, ticks)
+    assert outputs[-1].record.phase == Phase.TRACKING
+    return supervisor, plant, ticks
+
+
+def test_no_odometry_yet_is_a_stop_with_a_warning():
+    supervisor = _supervisor()
+    output = supervisor.finish(supervisor.tick(0.0))
+    assert output.record.phase == Phase.STOPPED
+    assert output.level == Health.WARN and "no odometry yet" in output.message
+    np.testing.assert_array_equal(output.command, [0.0, 0.0])
+    assert supervisor.stale_odom == 0  # nothing was ever there to go stale
+
+
+def test_collection_then_tracking_with_ok_health(tracking):
+    supervisor, _, _ = tracking
+    assert supervisor.stamp_mismatches == 0 and supervisor.stale_odom == 0
+    assert supervisor.core.failures == 0
+
+
+@pytest.mark.parametrize("bad", ["nan", "stale", "future", "received_long_ago"])
+def test_unusable_odometry_stops_then_resyncs(tracking, bad):
+    supervisor, plant, ticks = tracking
+    settings = supervisor.settings
+
+    def odom(k, now):
+        state = plant.measure()
+        if bad == "nan":
+            return OdomSample(now, np.full(5, np.nan), now)
+        if bad == "stale":
+            return OdomSample(now - settings.odom_timeout - 0.01, state, now)
+        if bad == "future":
+            return OdomSample(now + settings.odom_future_tolerance + 0.5, state, now)
+        # stamped in the future (tolerated), but its source died long ago
+        return OdomSample(now + 0.5 * settings.odom_future_tolerance, state,
+                          now - settings.odom_timeout - 0.01)
+
+    bad_outputs = _run(supervisor, plant, 4, ticks, odom)
+    for output in bad_outputs:
+        assert output.record.phase == Phase.STOPPED
+        assert output.level == Health.WARN and output.message.startswith("stopped:")
+        np.testing.assert_array_equal(output.command, [0.0, 0.0])
+    assert supervisor.stale_odom == 4
+    good = _run(supervisor, plant, settings.t_ini + 2, ticks + 4)
+    phases = [o.record.phase for o in good]
+    assert phases[: settings.t_ini] == [Phase.RESYNC] * settings.t_ini
+    assert phases[-1] == Phase.TRACKING
+    assert all(o.level == Health.WARN for o in good[: settings.t_ini])
+
+
+def test_lockstep_stamp_mismatch_is_counted_and_warned(tracking):
+    supervisor, plant, ticks = tracking
+    outputs = _run(supervisor, plant, 2, ticks,
+                   lambda k, now: OdomSample(now - 2 * TS, plant.measure(), now))
+    assert supervisor.stamp_mismatches == 2
+    assert all(o.level == Health.WARN and "is not the tick time" in o.message for o in outputs)
+    assert all(o.record.phase == Phase.TRACKING for o in outputs)
+
+
+def test_wall_clock_repeated_odometry_is_a_mismatch_and_is_carried_forward():
+    supervisor = _supervisor(clock_mode="wall")
+    state = np.array([1.0, 2.0, 0.0, 0.5, 0.0])
+    supervisor.add_odometry(OdomSample(0.0, state, 0.0))
+    first = supervisor.finish(supervisor.tick(0.01))
+    second = supervisor.finish(supervisor.tick(0.06))  # no newer odometry
+    assert first.level == Health.OK and supervisor.stamp_mismatches == 1
+    assert second.level == Health.WARN and "newer than the previous tick's" in second.message
+    # The state used is the odometry carried forward to each tick's time.
+    assert first.record.x == pytest.approx(1.0 + 0.5 * 0.01)
+    assert second.record.x == pytest.approx(1.0 + 0.5 * 0.06)
+    assert second.record.odom_age_ms == pytest.approx(60.0)
+
+
+def test_carried_forward_follows_the_unicycle():
+    state = np.array([0.0, 0.0, 0.0, 1.0, 0.5])
+    moved = carried_forward(state, 0.2)
+    assert moved[2] == pytest.approx(0.1)
+    assert moved[0] == pytest.approx(0.2 * math.cos(0.05))
+    assert moved[1] == pytest.approx(0.2 * math.sin(0.05))
+    np.testing.assert_array_equal(moved[3:], state[3:])
+    np.testing.assert_array_equal(carried_forward(state, 0.0), state)
+
+
+def test_late_work_is_a_deadline_miss(tracking):
+    supervisor, plant, ticks = tracking
+    now, before = ticks * TS, supervisor.deadline_misses  # a busy machine may have had some
+    supervisor.add_odometry(OdomSample(now, plant.measure(), now))
+    output = supervisor.finish(supervisor.tick(now), work_time=2 * TS)
+    assert supervisor.deadline_misses == output.record.deadline_misses == before + 1
+    assert output.level == Health.WARN and "tick work 100.0 ms > period 50 ms" in output.message
+
+
+def test_solver_failures_warn_then_error(tracking):
+    supervisor, plant, ticks = tracking
+    limit = supervisor.settings.max_consecutive_failures
+
+    def failing(w0, data, iterations=1):
+        return SolveResult(np.full_like(w0, np.nan), False, "forced", 1, 0.0, np.zeros(1))
+
+    supervisor.core.solver.solve = failing
+    outputs = _run(supervisor, plant, limit + 2, ticks)
+    assert [o.level for o in outputs[:limit]] == [Health.WARN] * limit
+    assert outputs[-1].level == Health.ERROR and "zero command" in outputs[-1].message
+    np.testing.assert_array_equal(outputs[-1].command, [0.0, 0.0])
+    assert outputs[-1].record.failures == limit + 2
+    for output in outputs:
+        assert np.all(np.isfinite(output.command))
+        assert np.all(np.abs(output.command) <= 1.0)
+
+
+def test_pe_rank_is_reported_on_tracking(tracking):
+    supervisor, plant, ticks = tracking
+    output = _run(supervisor, plant, 1, ticks)[0]
+    assert output.record.pe_required == 2 * supervisor.core.pe_order
+    assert output.record.pe_rank == output.record.pe_required
