@@ -1,34 +1,85 @@
 """Configuration: the YAML files match the specs; invalid values name the parameter."""
 
 import dataclasses
+import math
 
 import pytest
 import yaml
 
+from kideepc_ros.core import config
 from kideepc_ros.core.config import (
+    NODE_SETTINGS,
     ConfigError,
     ControllerSettings,
+    RecorderSettings,
+    ReplaySettings,
     SimSettings,
-    config_dir,
+    choices,
     field_specs,
     load_controller_settings,
+    load_settings,
     load_sim_settings,
+    min_data_length,
+    order_bound,
+    params_file_text,
+    pe_order,
+    read_params_file,
+    render_params_yaml,
 )
 
+pytestmark: list = []  # fast tier: no ROS, no install
 
-@pytest.mark.parametrize(("name", "node", "settings_type"),
-                         [("controller.yaml", "controller", ControllerSettings),
-                          ("ugv_sim.yaml", "ugv_sim", SimSettings)])
-def test_yaml_declares_every_parameter_with_its_default(name, node, settings_type):
-    text = (config_dir() / name).read_text()
-    values = yaml.safe_load(text)[node]["ros__parameters"]
-    specs = {f.name: f for f in field_specs(settings_type)}
-    assert set(values) == set(specs)
-    defaults = settings_type()
-    for key, value in values.items():
-        assert value == getattr(defaults, key), key
-        assert f"    {key}:" in text
-        assert "unit:" in text.split(f"    {key}:")[0].splitlines()[-1], key
+
+@pytest.mark.parametrize("node", sorted(NODE_SETTINGS))
+def test_committed_yaml_is_the_rendering_of_the_specs(node, source_config):
+    committed = (source_config / f"{node}.yaml").read_text()
+    assert committed == params_file_text(node), (
+        f"config/{node}.yaml is stale: run python -m kideepc_ros.core.config --write config/")
+
+
+@pytest.mark.parametrize("node", sorted(NODE_SETTINGS))
+def test_rendered_yaml_reads_back_to_the_defaults(node, tmp_path):
+    settings_type = NODE_SETTINGS[node]
+    path = tmp_path / f"{node}.yaml"
+    path.write_text(render_params_yaml(settings_type, node, "a header\nof two lines"))
+    text = path.read_text()
+    assert text.startswith("# a header\n# of two lines\n" + f"{node}:\n  ros__parameters:\n")
+    values = read_params_file(path, node)
+    defaults = dataclasses.asdict(settings_type())
+    assert values == defaults
+    assert [type(v) for v in values.values()] == [type(v) for v in defaults.values()]
+    for f in field_specs(settings_type):  # a comment line with type and unit precedes each
+        comment = text.split(f"\n    {f.name}: ")[0].splitlines()[-1]
+        assert comment.startswith(f"    # {f.metadata['description']}. [") and "unit:" in comment
+    required = {"bag": "b"} if node == "replay" else {}  # no default for the bag to play
+    assert load_settings(node, path, required) == settings_type(**required)
+
+
+@pytest.mark.parametrize("value", [1.0e-6, 1.0e6, 0.05, 40.0, -0.0, 1e-300, 123456.789,
+                                   5e-324, 0.1 + 0.2, -2.5e7, 1e5, 99999.99])
+def test_floats_round_trip_through_yaml(value):
+    text = config._yaml_value(value)
+    assert yaml.safe_load(text) == value and isinstance(yaml.safe_load(text), float), text
+
+
+def test_rendering_quotes_strings_yaml_would_change():
+    for value in ["", "yes", "null", "1.5", "a: b", "runs/bag", "#x", "kideepc"]:
+        assert yaml.safe_load(config._yaml_value(value)) == value
+    assert config._yaml_value("kideepc") == "kideepc"
+    assert config._yaml_value(["/a", "b:c"]) == '["/a", "b:c"]'
+    assert (config._yaml_value(True), config._yaml_value([])) == ("true", "[]")
+
+
+def test_write_and_check_regenerate_the_files(tmp_path, capsys, source_config):
+    assert config.main(["--check", str(source_config)]) == 0
+    assert config.main(["--write", str(tmp_path)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{n}.yaml" for n in
+                                                                NODE_SETTINGS)
+    assert config.main(["--check", str(tmp_path)]) == 0
+    path = tmp_path / "controller.yaml"
+    path.write_text(path.read_text().replace("horizon: 30", "horizon: 20"))
+    assert config.main(["--check", str(tmp_path)]) == 1
+    assert "controller.yaml is not the rendering" in capsys.readouterr().err
 
 
 def test_paper_values_are_the_defaults():
@@ -80,6 +131,50 @@ def test_params_file_layout_errors_are_clear(tmp_path):
 
 
 def test_every_field_has_unit_and_description():
-    for settings_type in (ControllerSettings, SimSettings):
+    for settings_type in NODE_SETTINGS.values():
         for f in dataclasses.fields(settings_type):
             assert f.metadata["unit"] and f.metadata["description"], f.name
+
+
+def test_choices_come_from_the_specs():
+    assert choices(ControllerSettings, "method") == ("kideepc", "deepc", "nmpc")
+    assert choices(ControllerSettings, "solver") == ("rti", "ipopt")
+    assert choices(ControllerSettings, "qp_solver") == ("daqp", "qpoases", "osqp")
+    assert choices(SimSettings, "clock_mode") == ("wall", "sim")
+    with pytest.raises(KeyError, match="no choices"):
+        choices(ControllerSettings, "horizon")
+    with pytest.raises(KeyError, match="no parameter 'horizn'"):
+        choices(ControllerSettings, "horizn")
+
+
+def test_one_pe_order_rule():
+    assert (order_bound("kideepc"), order_bound("nmpc"), order_bound("deepc")) == (2, 2, 5)
+    s = load_controller_settings()
+    assert pe_order(s) == s.window + 2 == 37 and min_data_length(s) == 3 * 37 - 1
+    deepc = load_controller_settings(overrides={"method": "deepc"})
+    assert pe_order(deepc) == 40 and min_data_length(deepc) == 119
+
+
+@pytest.mark.parametrize(("node", "override", "message"), [
+    ("recorder", {"flush_period": 0.0}, "'flush_period' must be > 0.0"),
+    ("recorder", {"topics": ["/a", 1]}, "'topics' must be a list of strings"),
+    ("recorder", {"topics": "/a"}, "'topics' must be a list of strings"),
+    ("recorder", {"output": 3}, "'output' must be a string"),
+    ("replay", {}, "'bag' is required"),
+    ("replay", {"bag": "b", "rate": -1.0}, "'rate' must be > 0.0"),
+    ("replay", {"bag": "b", "publish_clock": "yes"}, "'publish_clock' must be true or false"),
+    ("replay", {"bag": "b", "wait_for_subscribers": -1}, "'wait_for_subscribers' must be >= 0"),
+])
+def test_recorder_and_replay_values_are_validated(node, override, message):
+    with pytest.raises(ConfigError) as error:
+        load_settings(node, overrides=override)
+    assert message in str(error.value)
+
+
+def test_recorder_and_replay_defaults():
+    assert load_settings("recorder") == RecorderSettings(output="", flush_period=1.0, topics=[])
+    replay = load_settings("replay", overrides={"bag": "runs/demo/bag"})
+    assert replay == ReplaySettings(bag="runs/demo/bag", rate=1.0, publish_clock=False,
+                                    wait_for_subscribers=0)
+    assert math.isclose(load_settings("recorder", overrides={"flush_period": 2}).flush_period,
+                        2.0)

@@ -11,9 +11,12 @@ Every field carries its unit, description and allowed range in ``dataclasses.fie
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import json
 import math
 import os
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,10 +32,17 @@ class ConfigError(ValueError):
 
 
 def _spec(default, unit: str, description: str, *, low=None, high=None, choices=None,
-          length: int | None = None, low_open: bool = False, node_only: bool = False):
-    """Field with the metadata used for validation and ROS parameter descriptors."""
+          length: int | None = None, low_open: bool = False, node_only: bool = False,
+          required: bool = False):
+    """Field with the metadata used for validation, ROS parameter descriptors and the YAML files.
+
+    ``low``/``high`` bound a number (each element of a list); ``low_open`` makes the lower bound
+    strict. ``choices`` lists the allowed strings; ``required`` refuses an empty string.
+    ``length`` fixes the length of a list (``None``: any).
+    """
     meta = {"unit": unit, "description": description, "low": low, "high": high,
-            "choices": choices, "length": length, "low_open": low_open, "node_only": node_only}
+            "choices": choices, "length": length, "low_open": low_open, "node_only": node_only,
+            "required": required}
     if isinstance(default, list):
         return field(default_factory=lambda: list(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -60,28 +70,28 @@ class ControllerSettings:
     horizon: int = _spec(30, "samples", "prediction horizon N", low=1, high=200)
     data_length: int = _spec(150, "samples", "data window T (checked for persistency of "
                              "excitation of order L + n)", low=2, high=5000)
-    q_weights: list = _spec([50.0, 50.0, 10.0], "1/m^2, 1/m^2, 1/rad^2",
+    q_weights: list[float] = _spec([50.0, 50.0, 10.0], "1/m^2, 1/m^2, 1/rad^2",
                             "diag(Q) on (p_x, p_y, theta)", low=0.0, length=3, low_open=True)
-    r_weights: list = _spec([1.0, 1.0], "-", "diag(R) on (u_v, u_omega)", low=0.0, length=2,
+    r_weights: list[float] = _spec([1.0, 1.0], "-", "diag(R) on (u_v, u_omega)", low=0.0, length=2,
                             low_open=True)
     lambda_alpha: float = _spec(1.0e-6, "-", "regularisation of alpha", low=0.0, low_open=True)
     lambda_sigma: float = _spec(1.0e6, "-", "penalty of the slack sigma", low=0.0,
                                 low_open=True)
-    u_min: list = _spec([-1.0, -1.0], "-", "lower input bound (u_v, u_omega)", length=2)
-    u_max: list = _spec([1.0, 1.0], "-", "upper input bound (u_v, u_omega)", length=2)
-    x_dyn_min: list = _spec([0.0, -1.0], "m/s, rad/s", "lower bound on (v, omega)", length=2)
-    x_dyn_max: list = _spec([1.0, 1.0], "m/s, rad/s", "upper bound on (v, omega)", length=2)
-    excitation_offset: list = _spec([0.45, 0.0], "-", "mean of the multi-sine input "
+    u_min: list[float] = _spec([-1.0, -1.0], "-", "lower input bound (u_v, u_omega)", length=2)
+    u_max: list[float] = _spec([1.0, 1.0], "-", "upper input bound (u_v, u_omega)", length=2)
+    x_dyn_min: list[float] = _spec([0.0, -1.0], "m/s, rad/s", "lower bound on (v, omega)", length=2)
+    x_dyn_max: list[float] = _spec([1.0, 1.0], "m/s, rad/s", "upper bound on (v, omega)", length=2)
+    excitation_offset: list[float] = _spec([0.45, 0.0], "-", "mean of the multi-sine input "
                                     "(u_v, u_omega) during collection (ours: keeps v >= 0)",
                                     length=2)
-    excitation_amplitude: list = _spec([0.35, 0.8], "-", "peak deviation of the multi-sine "
+    excitation_amplitude: list[float] = _spec([0.35, 0.8], "-", "peak deviation of the multi-sine "
                                        "from its offset (ours)", low=0.0, length=2,
                                        low_open=True)
     excitation_seed: int = _spec(1, "-", "seed of the multi-sine phases", low=0)
     reference: str = _spec("figure_eight", "-", "built-in reference (a nav_msgs/Path on "
                            "~/reference overrides it in the node)",
                            choices=("figure_eight", "circle"))
-    reference_size: list = _spec([2.0, 1.0], "m", "figure-eight half-width and half-height "
+    reference_size: list[float] = _spec([2.0, 1.0], "m", "figure-eight half-width and half-height "
                                  "(lobe radius) / circle radius (first value) (ours)",
                                  low=0.0, length=2, low_open=True)
     reference_period: float = _spec(40.0, "s", "time for one loop of the reference (ours)",
@@ -122,13 +132,14 @@ class SimSettings:
                                low_open=True)
     tau_v: float = _spec(0.3, "s", "linear-velocity lag", low=0.0, low_open=True)
     tau_omega: float = _spec(0.2, "s", "angular-velocity lag", low=0.0, low_open=True)
-    initial_pose: list = _spec([0.0, 0.0, 0.0], "m, m, rad", "start (p_x, p_y, theta)",
+    initial_pose: list[float] = _spec([0.0, 0.0, 0.0], "m, m, rad", "start (p_x, p_y, theta)",
                                length=3)
-    u_min: list = _spec([-1.0, -1.0], "-", "commands are clipped to [u_min, u_max]", length=2)
-    u_max: list = _spec([1.0, 1.0], "-", "upper clip of (u_v, u_omega)", length=2)
-    pose_noise_std: list = _spec([0.0, 0.0, 0.0], "m, m, rad", "odometry pose noise std",
+    u_min: list[float] = _spec([-1.0, -1.0], "-", "commands are clipped to [u_min, u_max]",
+                               length=2)
+    u_max: list[float] = _spec([1.0, 1.0], "-", "upper clip of (u_v, u_omega)", length=2)
+    pose_noise_std: list[float] = _spec([0.0, 0.0, 0.0], "m, m, rad", "odometry pose noise std",
                                  low=0.0, length=3)
-    twist_noise_std: list = _spec([0.0, 0.0], "m/s, rad/s", "odometry twist noise std",
+    twist_noise_std: list[float] = _spec([0.0, 0.0], "m/s, rad/s", "odometry twist noise std",
                                   low=0.0, length=2)
     noise_seed: int = _spec(0, "-", "seed of the measurement noise", low=0)
     cmd_timeout: float = _spec(0.5, "s", "a command older than this is no longer applied "
@@ -144,15 +155,91 @@ class SimSettings:
                              high=100)
 
 
+@dataclass
+class RecorderSettings:
+    """Parameters of the MCAP recorder (node ``recorder``)."""
+
+    output: str = _spec("", "-", "bag directory to create; an existing path is an error, never "
+                        "overwritten; empty: runs/bag-<YYYYmmdd-HHMMSS>")
+    flush_period: float = _spec(1.0, "s", "the chunk in progress is written and fsynced at "
+                                "least this often: a SIGKILL loses at most that much",
+                                low=0.0, low_open=True)
+    topics: list[str] = _spec([], "-", "extra topics to record besides the run's: 'name' "
+                              "(type discovered) or 'name:pkg/msg/Type'")
+
+
+@dataclass
+class ReplaySettings:
+    """Parameters of the bag replay (node ``replay``)."""
+
+    bag: str = _spec("", "-", "bag directory to play", required=True)
+    rate: float = _spec(1.0, "-", "playback speed factor", low=0.0, low_open=True)
+    publish_clock: bool = _spec(False, "-", "publish /clock with the bag time (receive times) "
+                                "while playing, instead of any recorded /clock")
+    wait_for_subscribers: int = _spec(0, "-", "before playing, wait up to 10 s until every "
+                                      "topic has at least this many subscribers (0: start at "
+                                      "once)", low=0)
+
+
+NODE_SETTINGS: dict[str, type] = {"controller": ControllerSettings, "ugv_sim": SimSettings,
+                                  "recorder": RecorderSettings, "replay": ReplaySettings}
+"""Node name -> its settings type; ``config/<node>.yaml`` is rendered from the type's specs."""
+
+
 def field_specs(settings_type: type) -> list[dataclasses.Field]:
     """The dataclass fields of a settings type, each with its metadata."""
     return list(dataclasses.fields(settings_type))
 
 
+def _field(settings_type: type, name: str) -> dataclasses.Field:
+    for f in field_specs(settings_type):
+        if f.name == name:
+            return f
+    raise KeyError(f"{settings_type.__name__} has no parameter {name!r}")
+
+
+def choices(settings_type: type, name: str) -> tuple[str, ...]:
+    """The allowed values of string parameter ``name`` of ``settings_type``, in spec order.
+
+    E.g. ``choices(ControllerSettings, "method") == ("kideepc", "deepc", "nmpc")``.
+
+    Raises:
+        KeyError: no such parameter, or it has no fixed set of values.
+    """
+    f = _field(settings_type, name)
+    if not f.metadata["choices"]:
+        raise KeyError(f"parameter {name!r} of {settings_type.__name__} has no choices")
+    return tuple(f.metadata["choices"])
+
+
+_ROS_TYPE_NAMES = {"str": "string", "int": "integer", "float": "double", "bool": "bool",
+                   "list[float]": "double[]", "list[str]": "string[]"}
+
+
+def ros_type(f: dataclasses.Field) -> str:
+    """ROS parameter type of a field: string, integer, double, bool, double[] or string[]."""
+    return _ROS_TYPE_NAMES[f.type]
+
+
+def constraints_text(f: dataclasses.Field) -> str:
+    """The allowed values of a field in words (each element, for a list); '' if any value."""
+    meta = f.metadata
+    if meta["choices"]:
+        return "one of " + "|".join(meta["choices"])
+    parts = []
+    if meta["required"]:
+        parts.append("required (not empty)")
+    if meta["low"] is not None:
+        parts.append(f"{'>' if meta['low_open'] else '>='} {meta['low']}")
+    if meta["high"] is not None:
+        parts.append(f"<= {meta['high']}")
+    return ", ".join(parts)
+
+
 def _check_field(f: dataclasses.Field, value: Any) -> Any:
     meta = f.metadata
     name = f.name
-    expected = f.type if isinstance(f.type, str) else f.type.__name__
+    expected = f.type
 
     def fail(why: str) -> ConfigError:
         return ConfigError(f"parameter '{name}' {why} (got {value!r}; unit {meta['unit']}: "
@@ -173,18 +260,37 @@ def _check_field(f: dataclasses.Field, value: Any) -> Any:
             raise fail(f"must be <= {high}" + (f" and >= {low}" if low is not None else ""))
         return kind(x)
 
+    def check_list(items: str) -> list:
+        length = meta["length"]
+        if not isinstance(value, (list, tuple)) or (length is not None and len(value) != length):
+            raise fail(f"must be a list of {items}" if length is None
+                       else f"must be a list of {length} {items}")
+        return list(value)
+
     if expected == "str":
-        if not isinstance(value, str) or value not in meta["choices"]:
-            raise fail(f"must be one of {', '.join(meta['choices'])}")
+        if meta["choices"]:
+            if not isinstance(value, str) or value not in meta["choices"]:
+                raise fail(f"must be one of {', '.join(meta['choices'])}")
+        elif not isinstance(value, str):
+            raise fail("must be a string")
+        if meta["required"] and not value:
+            raise fail("is required")
+        return value
+    if expected == "bool":
+        if not isinstance(value, bool):
+            raise fail("must be true or false")
         return value
     if expected == "int":
         return check_number(value, int)
     if expected == "float":
         return check_number(value, float)
-    if expected == "list":
-        if not isinstance(value, (list, tuple)) or len(value) != meta["length"]:
-            raise fail(f"must be a list of {meta['length']} numbers")
-        return [check_number(v, float) for v in value]
+    if expected == "list[float]":
+        return [check_number(v, float) for v in check_list("numbers")]
+    if expected == "list[str]":
+        items = check_list("strings")
+        if not all(isinstance(v, str) for v in items):
+            raise fail("must be a list of strings")
+        return items
     raise AssertionError(f"unsupported field type {expected}")  # pragma: no cover
 
 
@@ -195,22 +301,35 @@ def _check_pair(settings: Any, low: str, high: str) -> None:
             raise ConfigError(f"parameter '{low}'[{i}] = {a} must be <= '{high}'[{i}] = {b}")
 
 
+def order_bound(method: str) -> int:
+    """Order bound n of the system the Hankel matrices have to represent.
+
+    2 for the velocity dynamics (KiDeePC; NMPC collects the same data), 5 for the full state
+    (p_x, p_y, theta, v, omega) conventional DeePC has to represent.
+    """
+    return 5 if method == "deepc" else 2
+
+
+def pe_order(settings: ControllerSettings) -> int:
+    """Order L + n of persistency of excitation the input data must have."""
+    return settings.window + order_bound(settings.method)
+
+
 def min_data_length(settings: ControllerSettings) -> int:
     """Smallest T for which u can be persistently exciting of order L + n.
 
     A Hankel of depth ``L + n`` on ``m`` inputs has ``m (L + n)`` rows and ``T - L - n + 1``
-    columns; full row rank needs ``T >= (m + 1)(L + n) - 1``. The order bound n is 2 for the
-    velocity dynamics (KiDeePC, NMPC) and 5 for the full state DeePC has to represent.
+    columns; full row rank needs ``T >= (m + 1)(L + n) - 1``, n from :func:`order_bound`.
     """
-    order = 5 if settings.method == "deepc" else 2
-    return 3 * (settings.window + order) - 1
+    return 3 * pe_order(settings) - 1
 
 
 def validate(settings: Any) -> Any:
     """Check every field of ``settings`` in place; return it. Raises :class:`ConfigError`."""
     for f in field_specs(type(settings)):
         setattr(settings, f.name, _check_field(f, getattr(settings, f.name)))
-    _check_pair(settings, "u_min", "u_max")
+    if isinstance(settings, (ControllerSettings, SimSettings)):
+        _check_pair(settings, "u_min", "u_max")
     if isinstance(settings, ControllerSettings):
         _check_pair(settings, "x_dyn_min", "x_dyn_max")
         needed = min_data_length(settings)
@@ -294,19 +413,143 @@ def config_dir() -> Path:
                       + " (set KIDEEPC_CONFIG_DIR)")
 
 
+def load_settings(node_name: str, path: str | os.PathLike | None = None,
+                  overrides: dict[str, Any] | None = None) -> Any:
+    """Settings of node ``node_name`` (a key of :data:`NODE_SETTINGS`) from a params file
+    (default: the packaged ``<node_name>.yaml``), with ``overrides`` on top."""
+    path = Path(path) if path else config_dir() / f"{node_name}.yaml"
+    values = read_params_file(path, node_name)
+    values.update(overrides or {})
+    return from_mapping(NODE_SETTINGS[node_name], values, source=str(path))
+
+
 def load_controller_settings(path: str | os.PathLike | None = None,
                              overrides: dict[str, Any] | None = None) -> ControllerSettings:
     """Settings of node ``controller`` from a params file (default: the packaged one)."""
-    path = Path(path) if path else config_dir() / "controller.yaml"
-    values = read_params_file(path, "controller")
-    values.update(overrides or {})
-    return from_mapping(ControllerSettings, values, source=str(path))
+    return load_settings("controller", path, overrides)
 
 
 def load_sim_settings(path: str | os.PathLike | None = None,
                       overrides: dict[str, Any] | None = None) -> SimSettings:
     """Settings of node ``ugv_sim`` from a params file (default: the packaged one)."""
-    path = Path(path) if path else config_dir() / "ugv_sim.yaml"
-    values = read_params_file(path, "ugv_sim")
-    values.update(overrides or {})
-    return from_mapping(SimSettings, values, source=str(path))
+    return load_settings("ugv_sim", path, overrides)
+
+
+# ------------------------------------------------------------------ rendering the YAML files
+PARAMS_FILE_HEADERS = {
+    "controller": "Controller node parameters (ROS 2 params file). Values are the paper's "
+                  "(Zhang & Kayacan,\nSec. III) except where marked (ours). The offline tools "
+                  "(kideepc experiment/bench) read this\nsame file.",
+    "ugv_sim": "Simulated UGV parameters (ROS 2 params file): the paper's plant, Sec. III.",
+    "recorder": "MCAP recorder parameters (ROS 2 params file).",
+    "replay": "Bag replay parameters (ROS 2 params file).",
+}
+"""First comment lines of ``config/<node>.yaml``."""
+
+_RENDERED_NOTE = ("Rendered from the specs in kideepc_ros/core/config.py by\n"
+                  "`python -m kideepc_ros.core.config --write config/`: change a default or a "
+                  "description there,\nnot here. Each entry: description, [ROS type], unit, "
+                  "allowed range.")
+
+_PLAIN_STRING = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+def _yaml_float(x: float) -> str:
+    """Shortest text that both YAML 1.1 (PyYAML) and the rcl parser read back as ``x``."""
+    if not math.isfinite(x):
+        raise ValueError(f"cannot render {x!r} as a parameter default")
+    if x == 0.0 or 1e-3 <= abs(x) < 1e5:
+        return repr(x)  # 0.05, 40.0: repr never uses an exponent in this range
+    for digits in range(17):
+        text = f"{x:.{digits}e}"
+        if float(text) == x:
+            break
+    mantissa, exponent = text.split("e")
+    if "." not in mantissa:  # YAML 1.1 reads 1e-06 as a string; 1.0e-6 is a float
+        mantissa += ".0"
+    return f"{mantissa}e{exponent[0]}{int(exponent[1:])}"
+
+
+def _yaml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return _yaml_float(value)
+    if isinstance(value, str):
+        if _PLAIN_STRING.match(value) and yaml.safe_load(value) == value:
+            return value
+        return json.dumps(value)  # a JSON string is a YAML double-quoted scalar
+    if isinstance(value, list):
+        return "[" + ", ".join(_yaml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot render {value!r} as a parameter default")
+
+
+def render_params_yaml(settings_type: type, node_name: str, header: str = "") -> str:
+    """A ROS 2 params file of ``settings_type``'s defaults for node ``node_name``.
+
+    Each parameter is preceded by a comment line: description, ROS type, unit and allowed
+    range. ``header`` becomes the first comment lines. :func:`read_params_file` reads the text
+    back to the defaults exactly.
+    """
+    lines = [f"# {line}".rstrip() for line in header.splitlines()]
+    lines += [f"{node_name}:", "  ros__parameters:"]
+    defaults = settings_type()
+    for f in field_specs(settings_type):
+        comment = f"{f.metadata['description']}. [{ros_type(f)}] unit: {f.metadata['unit']}"
+        if constraints_text(f):
+            comment += f"; {constraints_text(f)}"
+        lines += [f"    # {comment}", f"    {f.name}: {_yaml_value(getattr(defaults, f.name))}"]
+    return "\n".join(lines) + "\n"
+
+
+def params_file_text(node_name: str) -> str:
+    """The text ``config/<node_name>.yaml`` must have (header, note, rendered specs)."""
+    header = f"{PARAMS_FILE_HEADERS[node_name]}\n{_RENDERED_NOTE}"
+    return render_params_yaml(NODE_SETTINGS[node_name], node_name, header)
+
+
+def write_params_files(directory: str | os.PathLike) -> list[Path]:
+    """Render ``<node>.yaml`` of every node of :data:`NODE_SETTINGS` into ``directory``."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    written = []
+    for node_name in NODE_SETTINGS:
+        path = directory / f"{node_name}.yaml"
+        path.write_text(params_file_text(node_name))
+        written.append(path)
+    return written
+
+
+def stale_params_files(directory: str | os.PathLike) -> list[Path]:
+    """The ``<node>.yaml`` files in ``directory`` that differ from their rendering."""
+    directory = Path(directory)
+    return [directory / f"{n}.yaml" for n in NODE_SETTINGS
+            if not (directory / f"{n}.yaml").is_file()
+            or (directory / f"{n}.yaml").read_text() != params_file_text(n)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m kideepc_ros.core.config --write DIR`` (or ``--check DIR``)."""
+    parser = argparse.ArgumentParser(prog="python -m kideepc_ros.core.config",
+                                     description="Render the nodes' params YAML files from "
+                                                 "the settings specs.")
+    group = parser.add_mutually_exclusive_group(required=True)
+    group.add_argument("--write", metavar="DIR", help="write <node>.yaml for every node")
+    group.add_argument("--check", metavar="DIR",
+                       help="exit 1 if a file in DIR differs from its rendering")
+    args = parser.parse_args(argv)
+    if args.write:
+        for path in write_params_files(args.write):
+            print(f"wrote {path}")
+        return 0
+    stale = stale_params_files(args.check)
+    for path in stale:
+        print(f"{path} is not the rendering of the specs; run python -m "
+              f"kideepc_ros.core.config --write {args.check}", file=sys.stderr)
+    return 1 if stale else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
