@@ -3,19 +3,24 @@ readers get back; SIGKILL loses at most about one flush period; an existing path
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import time
 from pathlib import Path
 from typing import Any
 
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import ParameterType
 from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
 from rosbags.highlevel import AnyReader
@@ -23,7 +28,11 @@ from std_msgs.msg import Int32, String
 
 from kideepc_ros.bag import BagError, check_bag, jazzy_typestore, read_messages
 from kideepc_ros.cli import main
+from kideepc_ros.core.config import RecorderSettings, config_dir
 from kideepc_ros.core.trace import STATUS_NAME, TickRecord
+from kideepc_ros.nodes.common import declare_settings
+
+pytestmark = [pytest.mark.ros]
 
 COUNT = 40
 FLUSH_PERIOD = 1.0
@@ -152,3 +161,31 @@ def test_existing_output_is_refused(tmp_path: Path) -> None:
     assert "never overwritten" in run.stderr and str(existing) in run.stderr
     assert "Traceback" not in run.stderr
     assert [p.name for p in existing.iterdir()] == ["keep.txt"]
+
+
+def test_parameters_come_from_the_specs_with_typed_ranges(ros: RosSession) -> None:  # noqa: F811
+    """The packaged recorder.yaml is a params file rcl reads; ranges are typed, read-only."""
+    node = Node("recorder", context=ros.context, cli_args=[
+        "--ros-args", "--params-file", str(config_dir() / "recorder.yaml"),
+        "-p", "flush_period:=0.5", "-p", "topics:=['/chatter']"])
+    try:
+        settings = declare_settings(node, RecorderSettings, "recorder.yaml")
+        assert settings == RecorderSettings(output="", flush_period=0.5, topics=["/chatter"])
+        flush = node.describe_parameter("flush_period")
+        assert (flush.type, flush.read_only) == (ParameterType.PARAMETER_DOUBLE, True)
+        assert [(r.from_value, r.to_value) for r in flush.floating_point_range] == [
+            (0.0, math.inf)]  # ROS ranges are closed: "> 0" is in the text and our check
+        assert flush.additional_constraints == "> 0.0" and "[s]" in flush.description
+        topics = node.describe_parameter("topics")
+        assert topics.type == ParameterType.PARAMETER_STRING_ARRAY
+        assert not topics.floating_point_range and not topics.integer_range
+        result = node.set_parameters([Parameter("flush_period", value=2.0)])[0]
+        assert not result.successful and "read-only" in result.reason
+    finally:
+        node.destroy_node()
+    unset = Node("recorder", context=ros.context, cli_args=[
+        "--ros-args", "--params-file", str(config_dir() / "recorder.yaml")])
+    try:  # "topics: []" in a params file is an unset array for rcl: the default, []
+        assert declare_settings(unset, RecorderSettings, "recorder.yaml").topics == []
+    finally:
+        unset.destroy_node()

@@ -5,12 +5,20 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pytest
 from bag_helpers import T0, stamp, synthetic_records, write_run_bag
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import ParameterType
+from rclpy.node import Node
 from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
 from rosgraph_msgs.msg import Clock
+
+from kideepc_ros.core.config import ConfigError, ReplaySettings
+from kideepc_ros.nodes.common import declare_settings
+
+pytestmark = [pytest.mark.ros]
 
 
 def test_replay_republishes_every_message_and_the_clock(ros: RosSession,  # noqa: F811
@@ -52,3 +60,36 @@ def test_replay_refuses_a_truncated_bag(tmp_path: Path) -> None:
     assert run.returncode == 2, run
     assert "truncated" in run.stderr and "kideepc recover" in run.stderr
     assert "Traceback" not in run.stderr
+
+
+def test_parameters_come_from_the_specs_with_typed_ranges(ros: RosSession) -> None:  # noqa: F811
+    node = Node("replay", context=ros.context, cli_args=[
+        "--ros-args", "-p", "bag:=b", "-p", "publish_clock:=true"])
+    try:
+        settings = declare_settings(node, ReplaySettings, "replay.yaml")
+        assert settings == ReplaySettings(bag="b", rate=1.0, publish_clock=True,
+                                          wait_for_subscribers=0)
+        wait = node.describe_parameter("wait_for_subscribers")
+        assert (wait.type, wait.read_only) == (ParameterType.PARAMETER_INTEGER, True)
+        assert [(r.from_value, r.to_value) for r in wait.integer_range] == [(0, 2**63 - 1)]
+        assert wait.additional_constraints == ">= 0"
+        assert node.describe_parameter("publish_clock").type == ParameterType.PARAMETER_BOOL
+        assert node.describe_parameter("bag").additional_constraints == "required (not empty)"
+    finally:
+        node.destroy_node()
+    out_of_range = Node("replay", context=ros.context,
+                        cli_args=["--ros-args", "-p", "bag:=b", "-p", "rate:=-1.0"])
+    try:  # our message (parameter, rule, unit), not rclpy's
+        with pytest.raises(ConfigError, match=r"parameter 'rate' must be > 0.0 \(got -1.0"):
+            declare_settings(out_of_range, ReplaySettings, "replay.yaml")
+    finally:
+        out_of_range.destroy_node()
+
+
+def test_bad_values_exit_2_naming_the_parameter() -> None:
+    for params, message in [((), "parameter 'bag' is required"),
+                            (("bag:=b", "rate:=0.0"), "parameter 'rate' must be > 0.0"),
+                            (("bag:=b", "rate:=2"), "parameter 'rate'")]:
+        run = run_node_briefly("replay", *params)
+        assert run.returncode == 2 and message in run.stderr, run
+        assert "Traceback" not in run.stderr

@@ -6,9 +6,7 @@ import importlib
 from collections.abc import Sequence
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import (
     Qos,
@@ -19,26 +17,8 @@ from rosbags.interfaces import (
     QosTime,
 )
 
-from ..core.config import ConfigError
-
 QUEUE_DEPTH = 200
 """History depth of the recorder's subscriptions and the replay's publishers."""
-
-
-def declare(node: Node, name: str, default: Any, kind: int, description: str,
-            constraints: str = "") -> Any:
-    """Declare a read-only parameter and return its value.
-
-    Raises:
-        ConfigError: the override has the wrong type (``run_node`` exits with status 2).
-    """
-    descriptor = ParameterDescriptor(name=name, type=kind, read_only=True,
-                                     description=description,
-                                     additional_constraints=constraints)
-    try:
-        return node.declare_parameter(name, default, descriptor).value
-    except Exception as error:  # rclpy raises several types for a mistyped override
-        raise ConfigError(f"parameter '{name}': {error}") from error
 
 
 def message_class(msgtype: str) -> Any:

@@ -11,6 +11,8 @@ callbacks half-way.)
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import signal
 import sys
 from collections.abc import Callable
@@ -18,59 +20,109 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+)
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from ..core.config import ConfigError, config_dir, field_specs, from_mapping, read_params_file
+from ..core.config import (
+    ConfigError,
+    config_dir,
+    constraints_text,
+    field_specs,
+    from_mapping,
+    read_params_file,
+    ros_type,
+)
 
 SIGNAL_POLL_PERIOD = 0.1
 """Longest wall time (s) the executor waits before a SIGINT/SIGTERM is acted on."""
 
-_ROS_TYPES = {"str": ParameterType.PARAMETER_STRING, "int": ParameterType.PARAMETER_INTEGER,
-              "float": ParameterType.PARAMETER_DOUBLE,
-              "list": ParameterType.PARAMETER_DOUBLE_ARRAY}
+_ROS_TYPES = {"string": ParameterType.PARAMETER_STRING,
+              "integer": ParameterType.PARAMETER_INTEGER,
+              "double": ParameterType.PARAMETER_DOUBLE, "bool": ParameterType.PARAMETER_BOOL,
+              "double[]": ParameterType.PARAMETER_DOUBLE_ARRAY,
+              "string[]": ParameterType.PARAMETER_STRING_ARRAY}
+_UNSET = {"string[]": Parameter.Type.STRING_ARRAY, "double[]": Parameter.Type.DOUBLE_ARRAY}
+"""Declared type of an array whose default is empty (rclpy cannot infer it from ``[]``)."""
+
+INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
 
 
-def _constraints(meta: dict[str, Any]) -> str:
-    if meta["choices"]:
-        return "one of " + ", ".join(meta["choices"])
-    parts = []
-    if meta["low"] is not None:
-        parts.append(f"{'>' if meta['low_open'] else '>='} {meta['low']}")
-    if meta["high"] is not None:
-        parts.append(f"<= {meta['high']}")
-    return " and ".join(parts)
+def parameter_descriptor(spec: dataclasses.Field) -> ParameterDescriptor:
+    """The read-only, typed ROS descriptor of a settings field.
+
+    A numeric range goes into ``integer_range`` / ``floating_point_range`` (a missing end is
+    the type's limit). ROS ranges are closed, so for an open lower bound ("> 0") the range
+    holds the closed hull and ``additional_constraints`` the exact rule, which
+    :func:`~kideepc_ros.core.config.validate` enforces. Ranges of arrays only go into the text
+    (ROS applies ranges to scalars only).
+    """
+    meta = spec.metadata
+    kind = ros_type(spec)
+    descriptor = ParameterDescriptor(
+        name=spec.name, type=_ROS_TYPES[kind], read_only=True,
+        description=f"{meta['description']} [{meta['unit']}]",
+        additional_constraints=constraints_text(spec))
+    if meta["low"] is not None or meta["high"] is not None:
+        if kind == "integer":
+            descriptor.integer_range = [IntegerRange(
+                from_value=INT64_MIN if meta["low"] is None else int(meta["low"]),
+                to_value=INT64_MAX if meta["high"] is None else int(meta["high"]), step=0)]
+        elif kind == "double":
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=-math.inf if meta["low"] is None else float(meta["low"]),
+                to_value=math.inf if meta["high"] is None else float(meta["high"]), step=0.0)]
+    return descriptor
 
 
 def declare_settings(node: Node, settings_type: type, yaml_name: str) -> Any:
-    """Declare every field of ``settings_type`` as a typed ROS parameter and read them back.
+    """Declare every field of ``settings_type`` as a typed, read-only ROS parameter and return
+    the validated settings.
 
     Defaults come from the packaged ``config/<yaml_name>`` so a bare ``ros2 run`` runs the
-    paper's configuration; ``--ros-args --params-file`` and ``-p`` override them.
+    paper's configuration; ``--ros-args --params-file`` and ``-p`` override them. The values
+    are checked by :func:`~kideepc_ros.core.config.from_mapping` (whose error names the
+    parameter and its allowed range) before the descriptors with their ranges are attached,
+    so a value out of range gets that message, not rclpy's.
 
     Raises:
         ConfigError: a value is of the wrong type or outside its allowed range.
     """
     defaults = read_params_file(Path(config_dir()) / yaml_name, node.get_name())
     values: dict[str, Any] = {}
+    ranged: dict[str, ParameterDescriptor] = {}
     for spec in field_specs(settings_type):
-        meta = spec.metadata
-        descriptor = ParameterDescriptor(
-            name=spec.name, type=_ROS_TYPES[spec.type],
-            description=f"{meta['description']} [{meta['unit']}]",
-            additional_constraints=_constraints(meta), read_only=True)
+        kind = ros_type(spec)
         default = defaults.get(spec.name, getattr(settings_type(), spec.name))
-        if spec.type == "float":
+        if kind == "double":
             default = float(default)
-        elif spec.type == "list":
+        elif kind == "double[]":
             default = [float(v) for v in default]
+        if isinstance(default, list) and not default:
+            default = _UNSET[kind]
+        descriptor = parameter_descriptor(spec)
+        if descriptor.integer_range or descriptor.floating_point_range:
+            # Typed, no range yet, still writable: the values are validated first (below).
+            ranged[spec.name] = descriptor
+            descriptor = ParameterDescriptor(name=spec.name, type=descriptor.type)
         try:
             value = node.declare_parameter(spec.name, default, descriptor).value
         except Exception as error:  # rclpy raises several types for a mistyped override
             raise ConfigError(f"parameter '{spec.name}': {error}") from error
-        values[spec.name] = list(value) if spec.type == "list" else value
-    return from_mapping(settings_type, values, source=f"node {node.get_name()}")
+        values[spec.name] = list(value or []) if kind.endswith("[]") else value
+    settings = from_mapping(settings_type, values, source=f"node {node.get_name()}")
+    for name, descriptor in ranged.items():
+        try:
+            node.set_descriptor(name, descriptor)
+        except Exception as error:  # not for a value validate() accepted
+            raise ConfigError(f"parameter '{name}': {error}") from error
+    return settings
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:

@@ -9,7 +9,7 @@ message its publishers' offered QoS and type hash go into the bag. The receive t
 MCAP log time, the publisher's source timestamp the publish time, header stamps stay inside
 the messages.
 
-Parameters:
+Parameters (:class:`~kideepc_ros.core.config.RecorderSettings`, ``config/recorder.yaml``):
     output (string): bag directory to create; default ``runs/bag-<YYYYmmdd-HHMMSS>``. An
         existing path is an error (exit status 2), never overwritten.
     flush_period (double, s): the chunk in progress is written and fsynced at least this
@@ -29,16 +29,14 @@ from contextlib import contextmanager
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import ReliabilityPolicy
 
 from ..bag import BagError, BagWriter, message_definition, topic_from_type
-from ..core.config import ConfigError
-from .bag_ros import bag_qos, declare, message_class, subscription_qos
-from .common import run_node
+from ..core.config import ConfigError, RecorderSettings
+from .bag_ros import bag_qos, message_class, subscription_qos
+from .common import declare_settings, run_node
 
 RUN_TOPICS = {"odom": "nav_msgs/msg/Odometry", "cmd_vel": "geometry_msgs/msg/Twist",
               "/controller/predicted_path": "nav_msgs/msg/Path",
@@ -79,16 +77,9 @@ class Recorder(Node):
 
     def __init__(self) -> None:
         super().__init__("recorder")
-        output = declare(self, "output", "", ParameterType.PARAMETER_STRING,
-                         "bag directory to create (never overwritten); default "
-                         "runs/bag-<timestamp>")
-        flush_period = declare(self, "flush_period", 1.0, ParameterType.PARAMETER_DOUBLE,
-                               "max seconds between flushes to disk [s]", "> 0")
-        extra = declare(self, "topics", Parameter.Type.STRING_ARRAY,
-                        ParameterType.PARAMETER_STRING_ARRAY,
-                        "extra topics: 'name' or 'name:pkg/msg/Type'") or []
-        if not flush_period > 0.0:
-            raise ConfigError(f"parameter 'flush_period' must be > 0 s (got {flush_period})")
+        settings: RecorderSettings = declare_settings(self, RecorderSettings, "recorder.yaml")
+        output, flush_period = settings.output, settings.flush_period
+        extra = settings.topics
         wanted = {**RUN_TOPICS, **_parse_topics(extra)}
         self._wanted = {self.resolve_topic_name(name): kind for name, kind in wanted.items()}
         self._skipped: set[str] = set()

@@ -4,7 +4,7 @@ Messages are published as the recorded CDR bytes (never decoded), each at its re
 relative to the first, divided by ``rate``, with the recorded reliability and durability, so
 RViz, Foxglove or another controller can consume them. The node exits 0 at the end of the bag.
 
-Parameters:
+Parameters (:class:`~kideepc_ros.core.config.ReplaySettings`, ``config/replay.yaml``):
     bag (string): bag directory (required).
     rate (double): playback speed factor (default 1.0, > 0).
     publish_clock (bool): publish ``/clock`` with the bag's time (receive times) while playing,
@@ -20,15 +20,14 @@ import threading
 import time
 from typing import Any
 
-from rcl_interfaces.msg import ParameterType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from ..bag import BagError, check_bag, open_bag
-from ..core.config import ConfigError
-from .bag_ros import declare, message_class, publisher_qos
-from .common import run_node
+from ..core.config import ConfigError, ReplaySettings
+from .bag_ros import message_class, publisher_qos
+from .common import declare_settings, run_node
 
 CLOCK_PERIOD = 0.01
 """Wall seconds between ``/clock`` messages while waiting for the next message."""
@@ -45,18 +44,11 @@ class Replay(Node):
 
     def __init__(self) -> None:
         super().__init__("replay")
-        bag = declare(self, "bag", "", ParameterType.PARAMETER_STRING, "bag directory")
-        self._speed = declare(self, "rate", 1.0, ParameterType.PARAMETER_DOUBLE,
-                            "playback speed factor")
-        self._with_clock = declare(self, "publish_clock", False, ParameterType.PARAMETER_BOOL,
-                             "publish /clock with the bag time")
-        self._min_subs = declare(self, "wait_for_subscribers", 0,
-                                   ParameterType.PARAMETER_INTEGER,
-                                   "subscribers per topic to wait for before playing")
-        if not bag:
-            raise ConfigError("parameter 'bag' is required (a bag directory)")
-        if not self._speed > 0.0:
-            raise ConfigError(f"parameter 'rate' must be > 0 (got {self._speed})")
+        settings: ReplaySettings = declare_settings(self, ReplaySettings, "replay.yaml")
+        bag = settings.bag
+        self._speed = settings.rate
+        self._with_clock = settings.publish_clock
+        self._min_subs = settings.wait_for_subscribers
         try:
             self._bag = check_bag(bag)
             with open_bag(self._bag) as reader:
