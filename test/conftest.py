@@ -20,3 +20,12 @@ def source_config() -> Path:
     """The committed ``config/`` directory (``config_dir()`` may be an installed copy)."""
     return Path(__file__).resolve().parents[1] / "config"
 
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Every test module states its tier (``pytestmark``), so none lands in the fast tier by
+    omission."""
+    missing = sorted({item.module.__name__ for item in items
+                      if item.module is not None and not hasattr(item.module, "pytestmark")})
+    if missing:
+        raise pytest.UsageError(f"test module(s) without a pytestmark tier line: "
+                                f"{', '.join(missing)} (see test/conftest.py)")

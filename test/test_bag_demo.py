@@ -18,6 +18,8 @@ from rosbags.highlevel import AnyReader
 from kideepc_ros.cli import main
 from kideepc_ros.report.analysis import records_from_statuses
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 DURATION = 12.0
 """ROS seconds per demo: the 7.5 s collection, then about 90 tracking steps."""
 

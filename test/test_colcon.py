@@ -16,6 +16,8 @@ import pytest
 from kideepc_ros.launch import processes
 from kideepc_ros.launch.domain import lease_domain
 
+pytestmark = [pytest.mark.install, pytest.mark.slow]
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "kideepc_ros"
 PYTHON_DIR = f"python{sys.version_info.major}.{sys.version_info.minor}"

@@ -9,6 +9,8 @@ from kideepc_ros.core.experiment import run_closed_loop
 from kideepc_ros.core.plant import SimulatedUGV
 from kideepc_ros.core.solvers import SolveResult
 
+pytestmark: list = []  # fast tier: no ROS, no install
+
 
 @pytest.fixture(scope="module")
 def kideepc_run():

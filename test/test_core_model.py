@@ -11,6 +11,8 @@ from kideepc_ros.core.model import (
     rollout_kinematics,
 )
 
+pytestmark: list = []  # fast tier: no ROS, no install
+
 
 def test_kinematics_moves_along_heading():
     pose = f_kin(np.array([1.0, 2.0, np.pi / 2]), np.array([0.5, 0.2]), 0.1)

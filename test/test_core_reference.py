@@ -5,6 +5,8 @@ import pytest
 
 from kideepc_ros.core.reference import TimedPath, builtin_reference, circle, figure_eight
 
+pytestmark: list = []  # fast tier: no ROS, no install
+
 
 def test_figure_eight_shape_and_speeds_within_bounds():
     ref = figure_eight(2.0, 1.0, 60.0)

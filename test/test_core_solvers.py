@@ -11,6 +11,8 @@ from kideepc_ros.core.plant import SimulatedUGV
 from kideepc_ros.core.problems import StepData, build_problem
 from kideepc_ros.core.solvers import IpoptSolver, RtiSolver
 
+pytestmark: list = []  # fast tier: no ROS, no install
+
 
 def _step_data(method: str, tracking_steps: int = 30):
     """Run a short closed loop and return (controller, StepData of the next step)."""

@@ -6,9 +6,12 @@ from __future__ import annotations
 import multiprocessing
 from collections import Counter
 
+import pytest
 from ros_fixtures import RosSession, offline_closed_loop, ros, tracking_summary  # noqa: F401
 
 from kideepc_ros.core.config import load_controller_settings
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def test_kideepc_sim_clock_loop_matches_offline(ros: RosSession) -> None:  # noqa: F811

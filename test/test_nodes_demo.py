@@ -7,7 +7,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from kideepc_ros.launch import processes
+
+pytestmark = [pytest.mark.ros]
 
 
 def test_demo_sim_clock_short(tmp_path: Path) -> None:

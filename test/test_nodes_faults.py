@@ -6,6 +6,7 @@ import math
 import signal
 
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
@@ -13,6 +14,8 @@ from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
 
 from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.nodes import messages
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 SETTINGS = load_controller_settings()
 ODOM_TIMEOUT_MS = 1e3 * SETTINGS.odom_timeout

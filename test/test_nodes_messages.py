@@ -22,6 +22,8 @@ from kideepc_ros.core.trace import STATUS_NAME, TickRecord
 from kideepc_ros.nodes.messages import path, quaternion_yaw, stamp_seconds
 from kideepc_ros.nodes.path_cdr import PathSerializer
 
+pytestmark = [pytest.mark.ros]
+
 SETTINGS = load_controller_settings()
 TS = SETTINGS.sample_time
 TRACKING_TICKS = 30
