@@ -25,6 +25,7 @@ from kideepc_ros.core.config import (
     pe_order,
     read_params_file,
     render_params_yaml,
+    yaml_value,
 )
 
 pytestmark: list = []  # fast tier: no ROS, no install
@@ -58,16 +59,16 @@ def test_rendered_yaml_reads_back_to_the_defaults(node, tmp_path):
 @pytest.mark.parametrize("value", [1.0e-6, 1.0e6, 0.05, 40.0, -0.0, 1e-300, 123456.789,
                                    5e-324, 0.1 + 0.2, -2.5e7, 1e5, 99999.99])
 def test_floats_round_trip_through_yaml(value):
-    text = config._yaml_value(value)
+    text = yaml_value(value)
     assert yaml.safe_load(text) == value and isinstance(yaml.safe_load(text), float), text
 
 
 def test_rendering_quotes_strings_yaml_would_change():
     for value in ["", "yes", "null", "1.5", "a: b", "runs/bag", "#x", "kideepc"]:
-        assert yaml.safe_load(config._yaml_value(value)) == value
-    assert config._yaml_value("kideepc") == "kideepc"
-    assert config._yaml_value(["/a", "b:c"]) == '["/a", "b:c"]'
-    assert (config._yaml_value(True), config._yaml_value([])) == ("true", "[]")
+        assert yaml.safe_load(yaml_value(value)) == value
+    assert yaml_value("kideepc") == "kideepc"
+    assert yaml_value(["/a", "b:c"]) == '["/a", "b:c"]'
+    assert (yaml_value(True), yaml_value([])) == ("true", "[]")
 
 
 def test_write_and_check_regenerate_the_files(tmp_path, capsys, source_config):

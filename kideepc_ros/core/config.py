@@ -470,7 +470,8 @@ def _yaml_float(x: float) -> str:
     return f"{mantissa}e{exponent[0]}{int(exponent[1:])}"
 
 
-def _yaml_value(value: Any) -> str:
+def yaml_value(value: Any) -> str:
+    """A parameter value as the params files write it (reads back equal, lists inline)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -482,7 +483,7 @@ def _yaml_value(value: Any) -> str:
             return value
         return json.dumps(value)  # a JSON string is a YAML double-quoted scalar
     if isinstance(value, list):
-        return "[" + ", ".join(_yaml_value(v) for v in value) + "]"
+        return "[" + ", ".join(yaml_value(v) for v in value) + "]"
     raise TypeError(f"cannot render {value!r} as a parameter default")
 
 
@@ -500,7 +501,7 @@ def render_params_yaml(settings_type: type, node_name: str, header: str = "") ->
         comment = f"{f.metadata['description']}. [{ros_type(f)}] unit: {f.metadata['unit']}"
         if constraints_text(f):
             comment += f"; {constraints_text(f)}"
-        lines += [f"    # {comment}", f"    {f.name}: {_yaml_value(getattr(defaults, f.name))}"]
+        lines += [f"    # {comment}", f"    {f.name}: {yaml_value(getattr(defaults, f.name))}"]
     return "\n".join(lines) + "\n"
 
 
