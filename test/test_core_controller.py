@@ -10,6 +10,8 @@ from kideepc_ros.core.metrics import summarize
 from kideepc_ros.core.plant import SimulatedUGV
 from kideepc_ros.core.solvers import SolveResult
 
+pytestmark: list = []  # fast tier: no ROS, no install
+
 
 @pytest.fixture(scope="module")
 def kideepc_run():
