@@ -70,5 +70,7 @@ controller:
     odom_timeout: 0.25
     # odometry stamped further than this ahead of the tick is refused (clock offset allowance). [double] unit: s; >= 0.0, <= 1.0
     odom_future_tolerance: 0.05
+    # wall clock: a tick later than this, or whose odometry had to be carried forward further than this, is used for control but kept out of the data window (ours). [double] unit: s; > 0.0, <= 1.0
+    grid_tolerance: 0.03
     # wall: 20 Hz wall timer; sim: ROS time from /clock (set use_sim_time too). [string] unit: -; one of wall|sim
     clock_mode: wall

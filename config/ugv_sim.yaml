@@ -24,8 +24,10 @@ ugv_sim:
     noise_seed: 0
     # a command older than this is no longer applied (as ros2_control's diff drive). [double] unit: s; > 0.0
     cmd_timeout: 0.5
-    # wall: step at 1/Ts in real time; sim: publish /clock and step when the command for the step has arrived. [string] unit: -; one of wall|sim
+    # wall: real time, odometry at odom_rate; sim: publish /clock and step Ts (Euler) when the command for the step has arrived. [string] unit: -; one of wall|sim
     clock_mode: wall
+    # wall clock: odometry messages a second (the plant integrates the time that passed between them; common diff-drive bases publish at 50 Hz) (ours). [double] unit: Hz; > 0.0, <= 1000.0
+    odom_rate: 50.0
     # sim clock: wall time to wait for the command before stepping anyway. [double] unit: s; > 0.0
     step_timeout: 1.0
     # odom (and, sim clock, /clock) subscribers to wait for before the first step, 10 s at most (kideepc demo asks for 2 when it records: the controller and the recorder). [integer] unit: -; >= 1, <= 100

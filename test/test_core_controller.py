@@ -69,7 +69,7 @@ def test_phases_collect_then_track():
 
 def test_solver_failure_uses_shifted_plan_then_zero():
     settings, controller, plant, _ = _controller_after_collection(max_consecutive_failures=3)
-    plan = controller._plan.copy()
+    plan = controller.plan
 
     def failing(w0, data, iterations=1):
         return SolveResult(np.full_like(w0, np.nan), False, "forced", 1, 0.0, np.zeros(1))
@@ -124,12 +124,10 @@ def test_wrapped_heading_is_unwrapped():
 def test_commands_are_clipped_and_finite():
     settings, controller, plant, _ = _controller_after_collection()
 
-    def wild(w0, data, iterations=1):
-        result = SolveResult(w0, True, "ok", 1, 0.0, controller.problem.parameters(data))
-        return result
+    def wild(w0, data, iterations=1):  # an absurd plan, reported as a success
+        return SolveResult(w0 * 1e6, True, "ok", 1, 0.0, controller.problem.parameters(data))
 
     controller.solver.solve = wild
-    controller._w = controller._w * 1e6  # absurd plan
     result = controller.step(plant.measure())
     assert np.all(np.isfinite(result.u))
     assert np.all(result.u >= settings.u_min) and np.all(result.u <= settings.u_max)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from kideepc_ros.core.data import SlidingWindow, hankel, pe_rank
+from kideepc_ros.core.data import ColumnWindow, SlidingWindow, hankel, pe_rank
 from kideepc_ros.core.excitation import excitation_report, multisine
 
 pytestmark: list = []  # fast tier: no ROS, no install
@@ -27,12 +27,39 @@ def test_sliding_window_keeps_last_samples_in_order():
     window = SlidingWindow(3, 1, 2)
     for k in range(5):
         window.push(np.array([k]), np.array([k, -k]))
-    assert window.full and window.count == 5
+    assert window.count == 5
     np.testing.assert_array_equal(window.inputs.ravel(), [2, 3, 4])
     np.testing.assert_array_equal(window.states[:, 1], [-2, -3, -4])
-    snapshot = window.copy()
-    window.push(np.array([9]), np.array([9, 9]))
-    np.testing.assert_array_equal(snapshot.inputs.ravel(), [2, 3, 4])
+
+
+def test_column_window_equals_the_hankel_of_the_sliding_window_without_breaks():
+    samples, depth = 12, 4
+    u = np.arange(2.0 * samples).reshape(samples, 2)
+    x = -np.arange(3.0 * samples).reshape(samples, 3)
+    window = SlidingWindow(8, 2, 3)
+    columns = ColumnWindow(8 - depth + 1, depth, depth - 1, 2, 3)
+    for k in range(samples):
+        window.push(u[k], x[k])
+        columns.push(u[k], x[k])
+    assert columns.full and columns.count == samples - depth + 1
+    np.testing.assert_array_equal(columns.states, hankel(window.states, depth))
+    np.testing.assert_array_equal(columns.inputs, hankel(window.inputs[:-1], depth - 1))
+    np.testing.assert_array_equal(columns.state_rows(slice(1, 3)),
+                                  hankel(window.states[:, 1:], depth))
+
+
+def test_column_window_never_spans_a_break_and_keeps_its_old_columns():
+    columns = ColumnWindow(3, 2, 2, 1, 1)
+    for k in range(4):  # columns (0,1) (1,2) (2,3)
+        columns.push(np.array([k]), np.array([k]))
+    assert columns.full
+    before = columns.inputs.copy()
+    assert not columns.push(np.array([10]), np.array([10]), joined=False)  # a new segment
+    np.testing.assert_array_equal(columns.inputs, before)
+    assert columns.push(np.array([11]), np.array([11]))
+    np.testing.assert_array_equal(columns.inputs[:, -1], [10, 11])
+    np.testing.assert_array_equal(columns.inputs[:, 0], [1, 2])
+    assert columns.count == 4
 
 
 def test_multisine_is_persistently_exciting_and_bounded():

@@ -1,6 +1,8 @@
 """Problems and solvers: the RTI QP and IPOPT agree, DeePC is solved by one QP, the
 problems are built once."""
 
+import copy
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -8,36 +10,39 @@ import pytest
 from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.controller import RecedingHorizonController
 from kideepc_ros.core.plant import SimulatedUGV
-from kideepc_ros.core.problems import StepData, build_problem
+from kideepc_ros.core.problems import build_problem
 from kideepc_ros.core.solvers import IpoptSolver, RtiSolver
 
 pytestmark: list = []  # fast tier: no ROS, no install
 
 
 def _step_data(method: str, tracking_steps: int = 30):
-    """Run a short closed loop and return (controller, StepData of the next step)."""
+    """Run a short closed loop; (settings, controller, the StepData and warm start of the next
+    step), caught on their way into the solver."""
     settings = load_controller_settings(overrides={"method": method})
     controller = RecedingHorizonController(settings)
     plant = SimulatedUGV(load_sim_settings())
     for _ in range(settings.data_length + tracking_steps):
         plant.step(controller.step(plant.measure()).u)
-    state = controller.unwrap(plant.measure())
-    controller.recent.push(*controller._pending)
-    controller.data.push(*controller._pending)
-    controller.tracking_step += 1
-    data = StepData(controller.data.inputs, controller.data.states, controller.recent.inputs,
-                    np.vstack([controller.recent.states, state]),
-                    controller._reference_at(np.arange(1, settings.horizon + 1)))
-    return settings, controller, data
+    caught = {}
+    solve = controller.solver.solve
+
+    def spy(w0, data, iterations=1):
+        caught.update(w0=w0.copy(), data=copy.deepcopy(data))
+        return solve(w0, data, iterations)
+
+    controller.solver.solve = spy
+    controller.step(plant.measure())
+    controller.solver.solve = solve
+    return settings, controller, caught["data"], caught["w0"]
 
 
 @pytest.mark.parametrize("method", ["kideepc", "deepc", "nmpc"])
 def test_gauss_newton_converges_to_the_ipopt_solution(method):
-    settings, controller, data = _step_data(method)
+    settings, controller, data, w0 = _step_data(method)
     problem = controller.problem
     rti = RtiSolver(problem, "daqp")
     ipopt = IpoptSolver(problem, max_iterations=200, max_wall_time=30.0)
-    w0 = controller._w
     exact = ipopt.solve(w0, data)
     assert exact.success, exact.status
     gauss_newton = rti.solve(w0, data, iterations=8)
@@ -53,9 +58,9 @@ def test_gauss_newton_converges_to_the_ipopt_solution(method):
 
 
 def test_one_qp_solves_deepc_exactly():
-    settings, controller, data = _step_data("deepc")
+    settings, controller, data, w0 = _step_data("deepc")
     rti = RtiSolver(controller.problem, "daqp")
-    one = rti.solve(controller._w, data, iterations=1)
+    one = rti.solve(w0, data, iterations=1)
     two = rti.solve(one.w, data, iterations=1)
     plan = controller.problem.plan
     # A second Gauss-Newton step from the solution barely moves: the residual is affine.
@@ -66,9 +71,9 @@ def test_one_qp_solves_deepc_exactly():
 
 @pytest.mark.parametrize("qp_solver", ["qpoases", "osqp"])
 def test_other_qp_solvers_agree_with_daqp(qp_solver):
-    settings, controller, data = _step_data("kideepc")
-    reference = RtiSolver(controller.problem, "daqp").solve(controller._w, data, 1)
-    other = RtiSolver(controller.problem, qp_solver).solve(controller._w, data, 1)
+    settings, controller, data, w0 = _step_data("kideepc")
+    reference = RtiSolver(controller.problem, "daqp").solve(w0, data, 1)
+    other = RtiSolver(controller.problem, qp_solver).solve(w0, data, 1)
     assert other.success, other.status
     plan = controller.problem.plan
     np.testing.assert_allclose(np.asarray(plan(other.w, other.parameters)[0]),

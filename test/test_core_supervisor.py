@@ -11,6 +11,8 @@ from kideepc_ros.core.solvers import SolveResult
 from kideepc_ros.core.supervisor import OdomSample, Supervisor, carried_forward
 from kideepc_ros.core.trace import Health, Phase
 
+pytestmark: list = []  # fast tier: no ROS, no install
+
 TS = 0.05
 
 

@@ -118,6 +118,10 @@ class ControllerSettings:
     odom_future_tolerance: float = _spec(0.05, "s", "odometry stamped further than this ahead "
                                          "of the tick is refused (clock offset allowance)",
                                          low=0.0, high=1.0, node_only=True)
+    grid_tolerance: float = _spec(0.03, "s", "wall clock: a tick later than this, or whose "
+                                  "odometry had to be carried forward further than this, is "
+                                  "used for control but kept out of the data window (ours)",
+                                  low=0.0, high=1.0, low_open=True, node_only=True)
     clock_mode: str = _spec("wall", "-", "wall: 20 Hz wall timer; sim: ROS time from /clock "
                             "(set use_sim_time too)", choices=("wall", "sim"), node_only=True)
 
@@ -147,9 +151,14 @@ class SimSettings:
     noise_seed: int = _spec(0, "-", "seed of the measurement noise", low=0)
     cmd_timeout: float = _spec(0.5, "s", "a command older than this is no longer applied "
                                "(as ros2_control's diff drive)", low=0.0, low_open=True)
-    clock_mode: str = _spec("wall", "-", "wall: step at 1/Ts in real time; sim: publish "
-                            "/clock and step when the command for the step has arrived",
+    clock_mode: str = _spec("wall", "-", "wall: real time, odometry at odom_rate; sim: "
+                            "publish /clock and step Ts (Euler) when the command for the "
+                            "step has arrived",
                             choices=("wall", "sim"))
+    odom_rate: float = _spec(50.0, "Hz", "wall clock: odometry messages a second (the plant "
+                             "integrates the time that passed between them; common "
+                             "diff-drive bases publish at 50 Hz) (ours)", low=0.0, high=1000.0,
+                             low_open=True)
     step_timeout: float = _spec(1.0, "s", "sim clock: wall time to wait for the command "
                                 "before stepping anyway", low=0.0, low_open=True)
     subscribers: int = _spec(1, "-", "odom (and, sim clock, /clock) subscribers to wait for "

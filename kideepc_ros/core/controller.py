@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .config import ControllerSettings
-from .data import SlidingWindow, pe_rank
+from .data import ColumnWindow, SlidingWindow, pe_rank
 from .excitation import multisine
 from .model import N_INPUT, N_KIN, N_STATE
 from .problems import StepData, build_problem
@@ -96,6 +96,10 @@ class RecedingHorizonController:
                                     settings.excitation_seed)
         self.pe_order = order
         self.data = SlidingWindow(settings.data_length, N_INPUT, N_STATE)
+        depth = self.problem.hankel_depth
+        self.columns = (ColumnWindow(settings.data_length - depth + 1, depth, settings.window,
+                                     N_INPUT, N_STATE) if depth else None)
+        """The Hankel columns (3c) (None for NMPC); :attr:`data` keeps the samples."""
         self.recent = SlidingWindow(settings.t_ini, N_INPUT, N_STATE)
         self._base_reference = reference or builtin_reference(
             settings.reference, settings.reference_size, settings.reference_period)
@@ -104,7 +108,8 @@ class RecedingHorizonController:
         self.phase = COLLECTING
         self.tracking_step = -1
         self._reference_start = 0
-        self._pending: tuple[np.ndarray, np.ndarray] | None = None
+        self._pending: tuple[np.ndarray, np.ndarray, bool] | None = None
+        self._joins = False  # the next pair pushed into the data window joins its predecessor
         self._resync_needed = 0
         self._heading: float | None = None
         self._w = self.problem.initial_guess.copy()
@@ -140,27 +145,40 @@ class RecedingHorizonController:
         return state
 
     # ------------------------------------------------------------------------------- step
-    def step(self, state: np.ndarray) -> StepResult:
+    def step(self, state: np.ndarray, trusted: bool = True) -> StepResult:
         """One sample time: record data, then collect, resync or solve.
 
         Args:
             state: measured ``[p_x, p_y, theta, v, omega]`` (5,); theta may be wrapped.
                 It must be finite: the caller drops invalid samples and calls
                 :meth:`mark_gap`.
+            trusted: the pair (command of this step, ``state``) is a sample of the plant on
+                the tick grid. An untrusted one (e.g. a state extrapolated too far, a late
+                tick) still drives the initial window (3e) but never enters the data window
+                (3c): the window records a break there instead.
         """
         start = time.perf_counter()
         state = self.unwrap(state)
         if self._pending is not None:
-            u_prev, x_prev = self._pending
-            if self.phase == COLLECTING or self.settings.hankel_update == "sliding":
+            u_prev, x_prev, on_grid = self._pending
+            if on_grid and (self.phase == COLLECTING or self.settings.hankel_update == "sliding"):
                 self.data.push(u_prev, x_prev)
+                if self.columns is not None:
+                    self.columns.push(u_prev, x_prev, joined=self._joins)
+            self._joins = on_grid
             self.recent.push(u_prev, x_prev)
+        else:
+            self._joins = False
         if self._resync_needed:
             self._resync_needed -= 1
-        if self.phase == COLLECTING and self.data.count >= self.settings.data_length:
+        collected = (self.columns.full if self.columns is not None
+                     else self.data.count >= self.settings.data_length)
+        if self.phase == COLLECTING and collected:
             self._start_tracking(state)
         if self.phase == COLLECTING:
-            result = StepResult(self.excitation[self.data.count].copy(), COLLECTING)
+            # The multi-sine is T-periodic: after breaks in the collection it simply goes on.
+            sample = self.data.count % len(self.excitation)
+            result = StepResult(self.excitation[sample].copy(), COLLECTING)
         elif self._resync_needed:
             self.phase = RESYNC
             self.tracking_step += 1
@@ -173,7 +191,7 @@ class RecedingHorizonController:
             result = self._track(state)
         result.u = np.clip(np.where(np.isfinite(result.u), result.u, 0.0),
                            self.settings.u_min, self.settings.u_max)
-        self._pending = (result.u.copy(), state)
+        self._pending = (result.u.copy(), state, trusted)
         result.work_time = time.perf_counter() - start
         return result
 
@@ -197,7 +215,7 @@ class RecedingHorizonController:
         window = self.data  # frozen after collection when hankel_update is fixed
         reference_window = self._reference_at(np.arange(1, horizon + 1))
         data = StepData(window.inputs, window.states, self.recent.inputs,
-                        np.vstack([self.recent.states, state]), reference_window)
+                        np.vstack([self.recent.states, state]), reference_window, self.columns)
         iterations = settings.gn_iterations if self._solved_once else settings.warmup_iterations
         solution = self.solver.solve(self._w, data, iterations)
         p = solution.parameters
@@ -247,6 +265,16 @@ class RecedingHorizonController:
         return self._plan[:, self._plan_age].copy()
 
     # ---------------------------------------------------------------------------- reports
+    @property
+    def plan(self) -> np.ndarray | None:
+        """The inputs of the last successful solve, (2, N), or None before the first."""
+        return None if self._plan is None else self._plan.copy()
+
+    @property
+    def decision(self) -> np.ndarray:
+        """The warm start of the next solve (the problem's decision variables, (n_w,))."""
+        return self._w.copy()
+
     def pe_rank(self) -> tuple[int, int]:
         """(rank, required) of the input Hankel of depth L + n on the current data window."""
         window = self.data  # frozen after collection when hankel_update is fixed

@@ -46,7 +46,7 @@ class SlidingWindow:
     """The last ``length`` pairs (u_k, x_k), oldest first.
 
     Pushing costs one copy of the window (T x (m + n) floats, about 1 kB for the paper's
-    sizes), which keeps the arrays contiguous for the Hankel views.
+    sizes), which keeps the arrays contiguous.
 
     Args:
         length: T (samples).
@@ -59,7 +59,7 @@ class SlidingWindow:
         self._u = np.zeros((length, n_input))
         self._x = np.zeros((length, n_state))
         self.count = 0
-        """Number of pairs pushed since the last clear (saturates at nothing)."""
+        """Number of pairs pushed since the start."""
 
     def push(self, u: np.ndarray, x: np.ndarray) -> None:
         """Append the pair (u_k, x_k), dropping the oldest once full."""
@@ -68,11 +68,6 @@ class SlidingWindow:
         self._u[-1] = u
         self._x[-1] = x
         self.count += 1
-
-    @property
-    def full(self) -> bool:
-        """True once T pairs have been pushed."""
-        return self.count >= self.length
 
     @property
     def inputs(self) -> np.ndarray:
@@ -84,10 +79,63 @@ class SlidingWindow:
         """x_{t-T..t-1}, shape (T, n). Rows older than ``count`` are zero."""
         return self._x
 
-    def copy(self) -> SlidingWindow:
-        """An independent snapshot (used to freeze the offline data)."""
-        other = SlidingWindow(self.length, self._u.shape[1], self._x.shape[1])
-        other._u[:] = self._u
-        other._x[:] = self._x
-        other.count = self.count
-        return other
+
+class ColumnWindow:
+    """The newest ``columns`` Hankel columns, each a trajectory of consecutive on-grid pairs.
+
+    The Hankel matrices of (3c) need columns that are trajectories of the plant: L pairs one
+    sample time apart. :class:`SlidingWindow` keeps the samples; this keeps the columns. A
+    pair that does not join its predecessor (a gap, an off-grid tick) starts a new segment;
+    a column is added only once ``depth`` joined pairs follow each other, and the oldest
+    column is dropped for it. Between segments nothing is added, so the data never loses the
+    columns it had (Willems' lemma holds for columns taken from several trajectories: van
+    Waarde et al., "Willems' fundamental lemma for state-space systems and its extension to
+    multiple datasets", IEEE L-CSS 2020). Without breaks the columns are exactly those of
+    :func:`hankel` on the sliding window.
+
+    Args:
+        columns: C, the number of columns kept.
+        depth: samples per column (L; DeePC's state Hankel L + 1).
+        u_depth: of which inputs in the column (the first ``u_depth`` samples' inputs).
+        n_input, n_state: sizes of u and x.
+    """
+
+    def __init__(self, columns: int, depth: int, u_depth: int, n_input: int,
+                 n_state: int) -> None:
+        self.depth, self.u_depth = depth, u_depth
+        self.inputs = np.zeros((u_depth * n_input, columns))
+        """Input Hankel, shape (u_depth m, C), oldest column first."""
+        self.states = np.zeros((depth * n_state, columns))
+        """State Hankel (full state), shape (depth n, C), oldest column first."""
+        self._tail_u = np.zeros((depth, n_input))
+        self._tail_x = np.zeros((depth, n_state))
+        self._run = 0
+        self.count = 0
+        """Columns added since the start."""
+
+    def push(self, u: np.ndarray, x: np.ndarray, joined: bool = True) -> bool:
+        """Append the pair (u_k, x_k); True when that completed a new column."""
+        self._run = self._run + 1 if joined else 1
+        self._tail_u[:-1] = self._tail_u[1:]
+        self._tail_x[:-1] = self._tail_x[1:]
+        self._tail_u[-1], self._tail_x[-1] = u, x
+        if self._run < self.depth:
+            return False
+        self.inputs[:, :-1] = self.inputs[:, 1:]
+        self.states[:, :-1] = self.states[:, 1:]
+        self.inputs[:, -1] = self._tail_u[: self.u_depth].ravel()
+        self.states[:, -1] = self._tail_x.ravel()
+        self.count += 1
+        return True
+
+    @property
+    def full(self) -> bool:
+        """Every column holds data."""
+        return self.count >= self.inputs.shape[1]
+
+    def state_rows(self, components: slice) -> np.ndarray:
+        """The state Hankel restricted to ``components`` of the state (e.g. x_dyn)."""
+        depth, columns = self.depth, self.states.shape[1]
+        n_state = self._tail_x.shape[1]
+        return self.states.reshape(depth, n_state, columns)[:, components, :].reshape(
+            -1, columns)

@@ -1,15 +1,27 @@
 """The simulated UGV plant: the paper's model plus input clipping and measurement noise.
 
 Used by the offline experiment and wrapped by the ``ugv_sim`` node, so both simulate the
-same robot.
+same robot. Two ways to move it:
+
+- :meth:`SimulatedUGV.step`: one Euler step of Ts, the paper's discrete-time plant (offline
+  runs and the lock-stepped sim clock).
+- :meth:`SimulatedUGV.advance`: any span of real time with the command held (zero-order hold),
+  the velocity lags solved exactly and the pose integrated in sub-steps of at most
+  :data:`SUBSTEP` (the wall-clock node: a robot does not move in steps of Ts, and a late timer
+  must not lose time).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from .config import SimSettings
 from .model import UnicycleModel, VelocityLagDynamics
+
+SUBSTEP = 0.002
+"""Longest pose-integration sub-step of :meth:`SimulatedUGV.advance` (s)."""
 
 
 class SimulatedUGV:
@@ -37,6 +49,34 @@ class SimulatedUGV:
         """Advance one Ts with command ``u`` (2,); returns the true state (5,)."""
         self.state = self.model.step(self.state, self.clip(np.asarray(u, dtype=float)))
         self.steps += 1
+        return self.state
+
+    def advance(self, seconds: float, u: np.ndarray) -> np.ndarray:
+        """Advance ``seconds`` (>= 0) of continuous time with command ``u`` (2,) held.
+
+        ``v(t) = u_v + (v_0 - u_v) exp(-t / tau_v)`` (likewise omega) is exact; the heading is
+        its exact integral and the position is integrated with the midpoint rule on sub-steps
+        of at most :data:`SUBSTEP`. Returns the true state (5,).
+        """
+        if seconds <= 0.0:
+            return self.state
+        u_v, u_w = self.clip(np.asarray(u, dtype=float))
+        s = self.settings
+        x, y, theta, v, omega = (float(value) for value in self.state)
+        pieces = max(1, math.ceil(seconds / SUBSTEP))
+        h = seconds / pieces
+
+        def at(t: float) -> tuple[float, float, float]:
+            decay_v, decay_w = math.exp(-t / s.tau_v), math.exp(-t / s.tau_omega)
+            heading = theta + u_w * t + (omega - u_w) * s.tau_omega * (1.0 - decay_w)
+            return u_v + (v - u_v) * decay_v, heading, u_w + (omega - u_w) * decay_w
+
+        for i in range(pieces):
+            v_mid, heading_mid, _ = at((i + 0.5) * h)
+            x += h * v_mid * math.cos(heading_mid)
+            y += h * v_mid * math.sin(heading_mid)
+        v_end, theta_end, omega_end = at(seconds)
+        self.state = np.array([x, y, theta_end, v_end, omega_end])
         return self.state
 
     def measure(self) -> np.ndarray:

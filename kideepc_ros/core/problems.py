@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from .config import ControllerSettings
-from .data import hankel
+from .data import ColumnWindow, hankel
 from .model import (
     N_DYN,
     N_INPUT,
@@ -54,6 +54,8 @@ class StepData:
         past_inputs: u_{t-T_ini..t-1}, shape (T_ini, 2).
         past_states: x_{t-T_ini..t}, shape (T_ini + 1, 5); the last row is the measurement.
         reference: x_kin^ref for k = 1..N, shape (N, 3).
+        columns: the Hankel columns kept by the controller (trajectories of consecutive
+            on-grid samples); None: the Hankel of ``hankel_inputs``/``hankel_states``.
     """
 
     hankel_inputs: np.ndarray
@@ -61,6 +63,7 @@ class StepData:
     past_inputs: np.ndarray
     past_states: np.ndarray
     reference: np.ndarray
+    columns: ColumnWindow | None = None
 
 
 @dataclass
@@ -80,6 +83,7 @@ class Problem:
         shift_decision: True when the warm start must be shifted one step in time (NMPC);
             False for the Hankel methods, where the sliding window shifts by itself
             (H_{t+1} alpha = rows 1.. of H_t alpha).
+        hankel_depth: samples per Hankel column (0: no Hankel, NMPC).
     """
 
     name: str
@@ -95,6 +99,7 @@ class Problem:
     pack: object
     initial_guess: np.ndarray
     shift_decision: bool = False
+    hankel_depth: int = 0
 
     @property
     def n_w(self) -> int:
@@ -164,8 +169,11 @@ def build_kideepc(settings: ControllerSettings) -> Problem:
                        ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
 
     def pack(data: StepData) -> np.ndarray:
-        hu = hankel(data.hankel_inputs, window)
-        hx = hankel(data.hankel_states[:, N_KIN:], window)
+        if data.columns is None:
+            hu = hankel(data.hankel_inputs, window)
+            hx = hankel(data.hankel_states[:, N_KIN:], window)
+        else:
+            hu, hx = data.columns.inputs, data.columns.state_rows(slice(N_KIN, N_STATE))
         return np.concatenate([
             hu.ravel(order="F"), hx.ravel(order="F"), data.past_inputs.ravel(),
             data.past_states[:, N_KIN:].ravel(), data.past_states[-1, :N_KIN],
@@ -174,7 +182,7 @@ def build_kideepc(settings: ControllerSettings) -> Problem:
 
     return Problem("kideepc", alpha, p, residual, constraints, lbg, ubg,
                    np.full(columns, -np.inf), np.full(columns, np.inf), plan, pack,
-                   np.full(columns, 1.0 / columns))
+                   np.full(columns, 1.0 / columns), hankel_depth=window)
 
 
 def build_deepc(settings: ControllerSettings) -> Problem:
@@ -227,8 +235,11 @@ def build_deepc(settings: ControllerSettings) -> Problem:
                        ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
 
     def pack(data: StepData) -> np.ndarray:
-        hu = hankel(data.hankel_inputs[:-1], window)
-        hy = hankel(data.hankel_states, window + 1)
+        if data.columns is None:
+            hu = hankel(data.hankel_inputs[:-1], window)
+            hy = hankel(data.hankel_states, window + 1)
+        else:
+            hu, hy = data.columns.inputs, data.columns.states
         return np.concatenate([
             hu.ravel(order="F"), hy.ravel(order="F"), data.past_inputs.ravel(),
             data.past_states.ravel(), data.reference.ravel(),
@@ -236,7 +247,7 @@ def build_deepc(settings: ControllerSettings) -> Problem:
 
     return Problem("deepc", alpha, p, residual, constraints, lbg, ubg,
                    np.full(columns, -np.inf), np.full(columns, np.inf), plan, pack,
-                   np.full(columns, 1.0 / columns))
+                   np.full(columns, 1.0 / columns), hankel_depth=window + 1)
 
 
 def build_nmpc(settings: ControllerSettings) -> Problem:

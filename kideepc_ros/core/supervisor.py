@@ -19,7 +19,10 @@ Safety rules (each tick):
 - Wall clock: the state is the newest odometry carried forward to the tick time with the
   unicycle model (pose) and held velocities, so the data pairs ``(u_k, x_k)`` are on the
   controller's own tick grid whatever the odometry's rate and phase; the age is recorded. A
-  tick with no odometry newer than the previous tick's counts a stamp mismatch (WARN).
+  tick with no odometry newer than the previous tick's counts a stamp mismatch (WARN). A
+  tick that started more than ``grid_tolerance`` late, or whose odometry had to be carried
+  further than that, or a mismatch, is used for control but its pair is kept out of the data
+  window (counted as ``off_grid``): the window records a break, and no Hankel column spans it.
 - A failed solve: WARN (shifted previous plan), ERROR once the zero command takes over.
 - Tick work longer than Ts: a deadline miss (WARN), counted, never queued.
 """
@@ -118,6 +121,7 @@ class Supervisor:
         self.stale_odom = 0
         self.stamp_mismatches = 0
         self.deadline_misses = 0
+        self.off_grid = 0
         self._pe = (0, self.core.pe_order * N_INPUT)
         self._pe_tick = -PE_RANK_TICKS
         self._pe_phase = ""
@@ -168,7 +172,10 @@ class Supervisor:
             self._used_stamp = odom.stamp
             ahead = 0.0 if self.lockstep else max(0.0, now - odom.stamp)
             state = self.core.unwrap(carried_forward(odom.state, ahead))
-            result = self.core.step(state)
+            on_grid = not mismatch and (self.lockstep or max(ahead, jitter)
+                                        <= settings.grid_tolerance)
+            self.off_grid += not on_grid
+            result = self.core.step(state, trusted=on_grid)
             output.result = result
             output.command = result.u
             _fill(record, state, result)
@@ -196,6 +203,7 @@ class Supervisor:
         record.deadline_misses = self.deadline_misses
         record.stamp_mismatches = self.stamp_mismatches
         record.stale_odom = self.stale_odom
+        record.off_grid = self.off_grid
         notes = list(output.notes)
         if late:
             notes.append((Health.WARN, f"tick work {record.work_ms:.1f} ms > period "

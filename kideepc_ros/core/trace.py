@@ -73,8 +73,9 @@ class TickRecord:
         jitter_ms: tick start minus its scheduled time (ms).
         slack_norm: ||sigma|| of the initial window.
         pe_rank, pe_required: rank of the data window's input Hankel and the full rank.
-        failures, consecutive_failures, deadline_misses, stamp_mismatches, stale_odom:
-            counters since start.
+        failures, consecutive_failures, deadline_misses, stamp_mismatches, stale_odom,
+            off_grid: counters since start (off_grid: ticks whose sample was kept out of the
+            data window).
     """
 
     stamp: float = math.nan
@@ -110,6 +111,7 @@ class TickRecord:
     deadline_misses: int = 0
     stamp_mismatches: int = 0
     stale_odom: int = 0
+    off_grid: int = 0
 
     def to_values(self) -> list[tuple[str, str]]:
         """Key/value strings for ``DiagnosticStatus.values`` (floats with full precision)."""
@@ -140,7 +142,7 @@ class TickRecord:
         return cls(**kwargs)
 
 
-COUNTERS = ("deadline_misses", "stamp_mismatches", "stale_odom")
+COUNTERS = ("deadline_misses", "stamp_mismatches", "stale_odom", "off_grid")
 """Counters since start carried by every record; a run's value is the largest seen."""
 
 
