@@ -50,7 +50,8 @@ def test_experiment_follows_timed_waypoints(tmp_path):
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["--steps", "0"], "--steps must be >= 1"),
+    (["--steps", "0"], "--steps: must be >= 1"),
+    (["--seed", "-1"], "--seed: must be >= 0"),
     (["--reference", "/nonexistent.csv"], "cannot read waypoints"),
 ])
 def test_experiment_refuses_bad_input(tmp_path, capsys, args, message):

@@ -144,7 +144,7 @@ def test_diagnostics_carry_the_tick_record(run: dict[str, Any]) -> None:
     assert first.pe_rank == first.pe_required, "the collected data are persistently exciting"
     last = records[-1]
     assert last.solved and last.success and last.iterations >= 1 and last.solve_ms > 0.0
-    assert last.stamp_mismatches == 0 and last.deadline_misses >= 0
+    assert last.stamp_mismatches == 0
 
 
 def test_reference_from_a_path_message(run: dict[str, Any]) -> None:

@@ -8,38 +8,58 @@ results as reference columns) and both figures with every run in ``DIR``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from ..bag import BagError
+from ..core.config import (
+    ConfigError,
+    ControllerSettings,
+    choices,
+    load_controller_settings,
+    load_sim_settings,
+)
+from ..core.experiment import run_closed_loop
+from ..core.metrics import summarize, verdict
 from ..core.trace import Trace
 from ..report import comparison, plots
 from ..report.analysis import load_bag
+from .common import HelpFormatter, positive_int, write_json
+
+METHODS = choices(ControllerSettings, "method")
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``analyze``."""
     parser = subparsers.add_parser(
         "analyze", help="metrics and Fig. 1/Fig. 2 from recorded bags",
+        formatter_class=HelpFormatter,
         description="Read recorded bags only (no live nodes), compute the metrics.json figures "
         "plus deadline misses, stamp mismatches and timing from the controller's diagnostics, "
         "draw the paper's Fig. 1 and Fig. 2 per bag, and compare several bags side by side.")
     parser.add_argument("bags", type=Path, nargs="+", metavar="BAG", help="bag directories")
-    parser.add_argument("--out", type=Path, default=Path("analysis"), metavar="DIR",
-                        help="output directory (default: analysis)")
-    parser.add_argument("--steps", type=int, default=None, metavar="N",
+    parser.add_argument("--out", type=Path, default=Path("runs/analysis"), metavar="DIR",
+                        help="output directory")
+    parser.add_argument("--steps", type=positive_int, default=None, metavar="N",
                         help="use only the first N tracking steps of each bag (e.g. the "
                         "paper's 5000, or the tracking ticks a live run reported)")
+    parser.add_argument("--config", type=Path, metavar="FILE",
+                        help="the controller params file the runs used: the verdict compares "
+                        "each bag with the lock-stepped offline run of it (default: the "
+                        "packaged config/controller.yaml with the bag's method)")
+    parser.add_argument("--no-verdict", action="store_true",
+                        help="skip the offline baseline run behind the verdict")
     parser.set_defaults(func=run)
 
 
 def labels(paths: list[Path]) -> list[str]:
-    """Short unique names: the fewest trailing path parts (at least two for ``.../bag``)."""
+    """Short unique names: the fewest trailing path parts (at least two for ``.../bag``), a
+    ``.mcap`` suffix dropped (they name output directories)."""
     parts = [p.resolve().parts for p in paths]
     for n in range(1, max(len(p) for p in parts) + 1):
-        names = ["/".join(p[-(n + 1 if n == 1 and p[-1] == "bag" else n):]) for p in parts]
+        names = ["/".join(p[-(n + 1 if n == 1 and p[-1] == "bag" else n):]).removesuffix(".mcap")
+                 for p in parts]
         if len(set(names)) == len(names):
             return names
     return [str(p) for p in paths]
@@ -64,12 +84,23 @@ def _summary(name: str, record: dict[str, Any]) -> str:
     return text
 
 
+def _judge(record: dict[str, Any], config: Path | None) -> None:
+    """Verdict of one bag's metrics: health counters, and the error against the lock-stepped
+    offline run of the same method, configuration and number of tracking steps."""
+    baseline = None
+    if record.get("method") in METHODS and record.get("steps"):
+        settings = load_controller_settings(config, {"method": record["method"]})
+        trace = run_closed_loop(settings, load_sim_settings(), record["steps"])
+        baseline = summarize(trace)["mean_error_m"]
+    record["baseline_mean_error_m"] = baseline
+    record["verdict"], record["verdict_reasons"] = verdict(record, baseline)
+
+
 def run(args: argparse.Namespace) -> int:
     """Analyse every bag; 1 if any bag could not be read (the others are still analysed)."""
     out: Path = args.out
-    if args.steps is not None and args.steps < 1:
-        print("kideepc analyze: --steps must be >= 1", file=sys.stderr)
-        return 2
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file, not a directory")
     traces: dict[str, Trace] = {}
     records: dict[str, dict[str, Any]] = {}
     failed = 0
@@ -87,12 +118,16 @@ def run(args: argparse.Namespace) -> int:
             continue
         directory = out / name
         directory.mkdir(parents=True, exist_ok=True)
-        (directory / "metrics.json").write_text(
-            json.dumps(comparison.json_safe(records[name]), indent=2) + "\n")
+        if not args.no_verdict:
+            _judge(records[name], args.config)
+        write_json(directory / "metrics.json", records[name])
         _figures(directory, {name: traces[name]}, args.steps)
         print(f"{_summary(name, records[name])} -> {directory}")
         for note in records[name]["notes"]:
             print(f"  note: {note}")
+        if "verdict" in records[name]:
+            reasons = "; ".join(records[name]["verdict_reasons"]) or "no finding"
+            print(f"  verdict: {records[name]['verdict']}: {reasons}")
     if len(records) >= 2:
         _, table = comparison.write(out, records)
         _figures(out, traces, args.steps)

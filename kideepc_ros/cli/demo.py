@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import math
 import signal
 import subprocess
@@ -25,14 +24,25 @@ from ..core import metrics
 from ..core.config import (
     ConfigError,
     ControllerSettings,
+    choices,
     load_controller_settings,
+    load_sim_settings,
     read_params_file,
 )
+from ..core.experiment import run_closed_loop
+from ..core.metrics import VERDICT_ERROR_RATIO, summarize, verdict
 from ..core.trace import TickRecord, Trace
 from ..launch import processes
 from ..launch.domain import lease_domain
 from ..launch.follow import TickFollower
-from ..report.comparison import json_safe
+from .common import (
+    HelpFormatter,
+    empty_directory,
+    non_negative_int,
+    plain,
+    positive_float,
+    write_json,
+)
 
 START_TIMEOUT = 120.0
 """Wall seconds allowed for the controller to build its solver and appear."""
@@ -44,16 +54,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``demo``."""
     parser = subparsers.add_parser(
         "demo", help="run ugv_sim + controller (+ recorder) in an isolated ROS domain and "
-        "report", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--method", choices=("kideepc", "deepc", "nmpc"),
+        "report", description=plain(__doc__), formatter_class=HelpFormatter)
+    parser.add_argument("--method", choices=choices(ControllerSettings, "method"),
                         help="override 'method' (default: the config's, kideepc)")
-    parser.add_argument("--duration", type=float, metavar="S",
+    parser.add_argument("--duration", type=positive_float, metavar="S",
                         help="ROS seconds from the first tick with odometry, collection "
                         "included (default: data_length Ts + reference_period, i.e. the "
                         "collection then one loop of the reference)")
-    parser.add_argument("--clock", choices=("sim", "wall"), default="sim",
-                        help="sim: lock-stepped, deterministic, faster than real time "
-                        "(default); wall: both nodes at 20 Hz in real time")
+    parser.add_argument("--clock", choices=choices(ControllerSettings, "clock_mode"),
+                        default="sim", help="sim: lock-stepped, deterministic, faster than "
+                        "real time (default); wall: both nodes in real time, as on a robot")
+    parser.add_argument("--load", type=non_negative_int, default=0, metavar="N",
+                        help="run N CPU-bound processes for the length of the run, to see "
+                        "the controller with other work on the machine")
     parser.add_argument("--config", type=Path, metavar="FILE",
                         help="ROS params file with 'controller:' and/or 'ugv_sim:' sections "
                         "(default: the packaged config/*.yaml)")
@@ -80,6 +93,17 @@ def _settings(args: argparse.Namespace) -> ControllerSettings:
             except ConfigError:
                 raise ConfigError(f"{error} (nor an 'ugv_sim:' one)") from error
     return load_controller_settings(path, overrides)
+
+
+def _sim_config(args: argparse.Namespace) -> Path | None:
+    """``--config`` if it has an 'ugv_sim:' section, else None (the packaged one)."""
+    if args.config is None:
+        return None
+    try:
+        read_params_file(args.config, "ugv_sim")
+    except ConfigError:
+        return None
+    return args.config
 
 
 def _commands(args: argparse.Namespace, settings: ControllerSettings,
@@ -115,34 +139,33 @@ class _StopRequest:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the demo; 0 when the run completed and every child exited with 0."""
-    try:
-        settings = _settings(args)
-    except ConfigError as error:
-        print(f"kideepc demo: {error}", file=sys.stderr)
-        return 2
-    duration = args.duration or settings.data_length * settings.sample_time \
-        + settings.reference_period
-    if duration <= 0.0 or not math.isfinite(duration):
-        print("kideepc demo: --duration must be > 0", file=sys.stderr)
-        return 2
-    out = args.out or Path(time.strftime("runs/demo-%Y%m%d-%H%M%S"))
-    if out.exists() and any(out.iterdir()):
-        print(f"kideepc demo: {out} exists and is not empty; choose another --out",
-              file=sys.stderr)
-        return 2
+    """Run the demo; 0 when the run completed and every child exited with 0 (a ConfigError:
+    2, mapped by :func:`kideepc_ros.cli.main`)."""
+    settings = _settings(args)
+    collection = settings.data_length * settings.sample_time
+    duration = args.duration or collection + settings.reference_period
+    if duration <= collection + settings.sample_time:
+        raise ConfigError(f"--duration {duration:g} s must be longer than the collection "
+                          f"({collection:g} s = data_length x sample_time): nothing would be "
+                          "tracked")
+    out = empty_directory(args.out or Path(time.strftime("runs/demo-%Y%m%d-%H%M%S")))
     (out / "logs").mkdir(parents=True, exist_ok=True)
     commands = _commands(args, settings, out)
     stop = _StopRequest()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    load = processes.start_load(args.load)
     try:
         with lease_domain() as lease:
             outcome = _run_children(commands, lease.domain_id, settings, duration, out, stop)
     finally:
+        for process in load:
+            processes.stop(process)
         for s, handler in previous.items():
             signal.signal(s, handler)
     report = _report(settings, args.clock, duration, out, lease.domain_id, outcome)
-    (out / "demo.json").write_text(json.dumps(json_safe(report), indent=2) + "\n")
+    report["load_processes"] = args.load
+    _judge(report, settings, args)
+    write_json(out / "demo.json", report)
     print(_table(report))
     if outcome["interrupted"]:
         return 130
@@ -224,6 +247,20 @@ def _report(settings: ControllerSettings, clock: str, duration: float, out: Path
     }
 
 
+def _judge(report: dict[str, Any], settings: ControllerSettings,
+           args: argparse.Namespace) -> None:
+    """The run's verdict: against the offline (lock-stepped) run of the same configuration
+    and tracking steps, computed now that the ROS run is over (it equals the sim-clock ROS
+    run, tested), and on the run's health counters."""
+    baseline = None
+    steps = report["tracking_ticks"]
+    if steps:
+        plant = load_sim_settings(_sim_config(args))
+        baseline = summarize(run_closed_loop(settings, plant, steps))["mean_error_m"]
+    report["baseline_mean_error_m"] = baseline
+    report["verdict"], report["verdict_reasons"] = verdict(report["metrics"], baseline)
+
+
 def _table(report: dict[str, Any]) -> str:
     def ms(timing: dict[str, float]) -> str:
         return f"median {timing['median']:.2f} ms, p99 {timing['p99']:.2f} ms, " \
@@ -242,12 +279,18 @@ def _table(report: dict[str, Any]) -> str:
         f"  tick work         {ms(report['work_ms'])} (tracking ticks)",
         f"  deadline misses   {report['deadline_misses']}",
         f"  stamp mismatches  {report['stamp_mismatches']}",
+        f"  off the tick grid {report['metrics']['off_grid']} (kept out of the data window)",
         f"  ticks             {report['ticks']} received of {report['ticks_expected']}, "
         f"{report['stale_odom']} stopped on stale odometry",
         f"  exit codes        {codes}",
     ]
     if report["error"]:
         lines.append(f"  NOT COMPLETED     {report['error']}")
+    baseline = report.get("baseline_mean_error_m")
+    reasons = "; ".join(report.get("verdict_reasons", [])) or (
+        f"within {VERDICT_ERROR_RATIO:g}x the lock-stepped {baseline:.4f} m, few gaps"
+        if baseline is not None else "")
+    lines.append(f"  verdict           {report.get('verdict', '?')}: {reasons}")
     lines.append(f"  report            {Path(report['logs']).parent / 'demo.json'}"
                  + (f"; bag {report['bag']}" if report["bag"] else ""))
     return "\n".join(lines)

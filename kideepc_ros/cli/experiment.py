@@ -8,34 +8,42 @@ Runs the closed loop for each method, writes ``DIR/<method>/metrics.json``, the 
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from ..core.config import ConfigError, load_controller_settings, load_sim_settings
+from ..core.config import (
+    ConfigError,
+    ControllerSettings,
+    choices,
+    load_controller_settings,
+    load_sim_settings,
+)
 from ..core.experiment import run_closed_loop
 from ..core.metrics import summarize
 from ..core.reference import TimedPath
 from ..core.trace import Trace
 from ..report import comparison, plots
+from .common import HelpFormatter, non_negative_int, plain, positive_float, positive_int, write_json
 
-METHODS = ("kideepc", "deepc", "nmpc")
+METHODS = choices(ControllerSettings, "method")
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``experiment``."""
     parser = subparsers.add_parser(
         "experiment", help="closed-loop simulation offline (no ROS), like the paper's Sec. III",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--method", choices=(*METHODS, "all"), default="all")
-    parser.add_argument("--steps", type=int, default=5000, help="tracking steps (paper: 5000)")
-    parser.add_argument("--solver", choices=("rti", "ipopt"), help="override 'solver'")
-    parser.add_argument("--qp-solver", choices=("daqp", "qpoases", "osqp"),
+        description=plain(__doc__), formatter_class=HelpFormatter)
+    parser.add_argument("--method", choices=(*METHODS, "all"), default="all",
+                        help="method to run, or all three")
+    parser.add_argument("--steps", type=positive_int, default=5000,
+                        help="tracking steps (paper: 5000)")
+    parser.add_argument("--solver", choices=choices(ControllerSettings, "solver"),
+                        help="override 'solver'")
+    parser.add_argument("--qp-solver", choices=choices(ControllerSettings, "qp_solver"),
                         help="override 'qp_solver'")
-    parser.add_argument("--max-solve-time", type=float, metavar="S",
+    parser.add_argument("--max-solve-time", type=positive_float, metavar="S",
                         help="override 'max_solve_time' (s); IPOPT needs more than the "
                         "20 Hz default to converge on this problem")
     parser.add_argument("--reference", metavar="NAME|CSV",
@@ -45,8 +53,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "(default: the packaged config/controller.yaml)")
     parser.add_argument("--sim-config", type=Path, help="ugv_sim params YAML "
                         "(default: the packaged config/ugv_sim.yaml)")
-    parser.add_argument("--seed", type=int, help="seed of the excitation and the noise")
-    parser.add_argument("--out", type=Path, default=Path("runs/experiment"))
+    parser.add_argument("--seed", type=non_negative_int,
+                        help="seed of the excitation and the noise")
+    parser.add_argument("--out", type=Path, default=Path("runs/experiment"),
+                        help="output directory")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -66,8 +76,7 @@ def _read_waypoints(path: Path) -> TimedPath:
 
 def _save_run(directory: Path, method: str, trace: Trace, metrics: dict) -> None:
     directory.mkdir(parents=True, exist_ok=True)
-    (directory / "metrics.json").write_text(json.dumps(comparison.json_safe(metrics),
-                                                       indent=2) + "\n")
+    write_json(directory / "metrics.json", metrics)
     tracked = trace.tracking()
     collection = trace.select([r.phase == "collecting" for r in trace.records])
     np.savez_compressed(directory / "log.npz", time=tracked.time, state=tracked.state,
@@ -81,7 +90,7 @@ def _save_run(directory: Path, method: str, trace: Trace, metrics: dict) -> None
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the experiment; exit status 0, or 2 on a configuration error."""
+    """Run the experiment; exit status 0 (a ConfigError: 2, mapped by :func:`cli.main`)."""
     methods = METHODS if args.method == "all" else (args.method,)
     overrides: dict = {}
     if args.solver:
@@ -91,22 +100,16 @@ def run(args: argparse.Namespace) -> int:
     if args.max_solve_time is not None:
         overrides["max_solve_time"] = args.max_solve_time
     reference = None
-    try:
-        if args.reference in ("figure_eight", "circle"):
-            overrides["reference"] = args.reference
-        elif args.reference:
-            reference = _read_waypoints(Path(args.reference))
-        if args.seed is not None:
-            overrides["excitation_seed"] = args.seed
-        plant = load_sim_settings(args.sim_config, {"noise_seed": args.seed}
-                                  if args.seed is not None else None)
-        settings = {m: load_controller_settings(args.config, {**overrides, "method": m})
-                    for m in methods}
-        if args.steps < 1:
-            raise ConfigError(f"--steps must be >= 1 (got {args.steps})")
-    except ConfigError as error:
-        print(f"kideepc experiment: {error}", file=sys.stderr)
-        return 2
+    if args.reference in choices(ControllerSettings, "reference"):
+        overrides["reference"] = args.reference
+    elif args.reference:
+        reference = _read_waypoints(Path(args.reference))
+    if args.seed is not None:
+        overrides["excitation_seed"] = args.seed
+    plant = load_sim_settings(args.sim_config, {"noise_seed": args.seed}
+                              if args.seed is not None else None)
+    settings = {m: load_controller_settings(args.config, {**overrides, "method": m})
+                for m in methods}
     results: dict[str, dict] = {}
     traces: dict[str, Trace] = {}
     for method in methods:

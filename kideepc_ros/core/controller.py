@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import ControllerSettings
+from .config import ControllerSettings, pe_order
 from .data import ColumnWindow, SlidingWindow, pe_rank
 from .excitation import multisine
 from .model import N_INPUT, N_KIN, N_STATE
@@ -90,7 +90,7 @@ class RecedingHorizonController:
         self._plan_function = BufferedFunction(self.problem.plan.expand())
         self.build_time = time.perf_counter() - start
         """Wall time to build the problem and solver (s), paid once."""
-        order = settings.window + (5 if settings.method == "deepc" else 2)
+        order = pe_order(settings)
         self.excitation = multisine(settings.data_length, np.array(settings.excitation_offset),
                                     np.array(settings.excitation_amplitude), order,
                                     settings.excitation_seed)

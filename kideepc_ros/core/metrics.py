@@ -95,3 +95,36 @@ def summarize(trace: Trace, steps: int | None = None) -> dict[str, Any]:
         record["build_s"] = trace.build_time
     record["notes"] = notes
     return record
+
+
+VERDICT_ERROR_RATIO = 3.0
+"""A run whose mean error exceeds this many times its baseline's is flagged."""
+VERDICT_GAP_FRACTION = 0.05
+"""A run with more than this fraction of its ticks stopped, resyncing or off the grid is
+flagged."""
+
+
+def verdict(summary: dict[str, Any], baseline_error: float | None = None) -> tuple[str, list[str]]:
+    """``("OK" | "WARN", reasons)`` for a run's :func:`summarize` record.
+
+    WARN when the mean error is more than :data:`VERDICT_ERROR_RATIO` times
+    ``baseline_error`` (e.g. the lock-stepped run of the same configuration), when solves
+    failed, when more than :data:`VERDICT_GAP_FRACTION` of the ticks were stopped, resyncing
+    or kept out of the data window, or when there was no tracking at all.
+    """
+    reasons: list[str] = []
+    error = summary.get("mean_error_m")
+    if not summary.get("steps") or error is None or not np.isfinite(error):
+        reasons.append("no tracking steps")
+    elif baseline_error is not None and np.isfinite(baseline_error) and baseline_error > 0 \
+            and error > VERDICT_ERROR_RATIO * baseline_error:
+        reasons.append(f"mean error {error:.4f} m is {error / baseline_error:.1f}x the "
+                       f"lock-stepped figure for this configuration ({baseline_error:.4f} m)")
+    if summary.get("solver_failures"):
+        reasons.append(f"{summary['solver_failures']} solver failures")
+    ticks = summary.get("ticks") or 0
+    gaps = sum(summary.get(key) or 0 for key in ("stopped_ticks", "resync_ticks", "off_grid"))
+    if ticks and gaps > VERDICT_GAP_FRACTION * ticks:
+        reasons.append(f"{gaps} of {ticks} ticks ({100 * gaps / ticks:.1f} %) stopped, "
+                       "resyncing or off the tick grid")
+    return ("WARN" if reasons else "OK"), reasons

@@ -81,3 +81,16 @@ def clean_shared_memory() -> None:
     if Path(fastdds).exists():
         subprocess.run([fastdds, "shm", "clean"], stdout=subprocess.DEVNULL,
                        stderr=subprocess.DEVNULL, timeout=30, check=False)
+
+
+BUSY_LOOP = ("import signal, sys\n"
+             "for s in (signal.SIGINT, signal.SIGTERM):\n"
+             "    signal.signal(s, lambda *_: sys.exit(0))\n"
+             "while True:\n"
+             "    pass\n")
+"""A CPU-bound child (``kideepc demo --load N``): one core's worth of other work."""
+
+
+def start_load(count: int) -> list[subprocess.Popen]:
+    """Start ``count`` CPU-bound processes (end them with :func:`stop`)."""
+    return [start([sys.executable, "-c", BUSY_LOOP], dict(os.environ)) for _ in range(count)]
