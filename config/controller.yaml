@@ -70,6 +70,16 @@ controller:
     odom_timeout: 0.25
     # odometry stamped further than this ahead of the tick is refused (clock offset allowance). [double] unit: s; >= 0.0, <= 1.0
     odom_future_tolerance: 0.05
+    # odometry that moved further than the bounds allow since the last accepted sample by more than this (position, heading) is a glitch: ignored, or after 3 consistent such samples a re-based frame (ours). [double[]] unit: m, rad; > 0.0
+    odom_jump_tolerance: [0.2, 0.3]
+    # a nav_msgs/Path on ~/reference with more poses is refused unread (a long path must not stall the tick). [integer] unit: -; >= 2, <= 1000000
+    max_reference_poses: 5000
+    # accept a reference whose frame_id is not the odometry's (no tf here: it is then used as if in the odometry's frame). [bool] unit: -
+    reference_any_frame: false
+    # a reference faster than the (v, omega) bounds: scale (slow it down in time until it fits) or refuse. [string] unit: -; one of scale|refuse
+    infeasible_reference: scale
+    # a reference that starts further than this from the robot is followed with a WARN. [double] unit: m; > 0.0
+    reference_start_distance: 1.0
     # wall clock: a tick later than this, or whose odometry had to be carried forward further than this, is used for control but kept out of the data window (ours). [double] unit: s; > 0.0, <= 1.0
     grid_tolerance: 0.03
     # wall: 20 Hz wall timer; sim: ROS time from /clock (set use_sim_time too). [string] unit: -; one of wall|sim

@@ -155,3 +155,82 @@ def test_pe_rank_is_reported_on_tracking(tracking):
     output = _run(supervisor, plant, 1, ticks)[0]
     assert output.record.pe_required == 2 * supervisor.core.pe_order
     assert output.record.pe_rank == output.record.pe_required
+
+
+def test_a_heading_glitch_is_ignored_not_unwrapped_into_a_spin(tracking):
+    supervisor, plant, ticks = tracking
+    glitches = {ticks: 2.0, ticks + 1: 4.0}
+
+    def odom(k, now):
+        state = plant.measure()
+        state[2] += glitches.get(k, 0.0)
+        return OdomSample(now, state, now)
+
+    outputs = _run(supervisor, plant, 8, ticks, odom)
+    assert all("odometry ignored: turned" in outputs[i].message for i in (0, 1))
+    # The heading the controller uses never left the true one (no 2 pi offset, no spin).
+    for output in outputs:
+        assert abs(output.record.theta - plant.state[2]) < 0.2
+    assert outputs[-1].record.phase == Phase.TRACKING
+    assert np.all(np.abs([o.command for o in outputs]) <= 1.0)
+
+
+def test_a_rebased_frame_resyncs_and_restarts_the_reference_at_the_robot(tracking):
+    supervisor, plant, ticks = tracking
+    offset = np.array([-5.0, 3.0, 1.0, 0.0, 0.0])
+
+    def odom(k, now):  # the robot's odometry restarts elsewhere and stays there
+        return OdomSample(now, plant.measure() + offset, now)
+
+    outputs = _run(supervisor, plant, 12, ticks, odom)
+    assert "odometry ignored: moved" in outputs[0].message
+    rebased = next(i for i, o in enumerate(outputs) if "re-based" in o.message)
+    assert rebased == 2  # the third consistent sample
+    assert outputs[rebased + 1].record.phase == Phase.RESYNC
+    last = outputs[-1].record
+    assert last.phase == Phase.TRACKING
+    # The built-in reference restarted where the robot is in the new frame (5.9 m away in
+    # the old one).
+    assert np.hypot(last.ref_x - last.x, last.ref_y - last.y) < 0.15
+
+
+def test_an_invalid_message_stops_with_its_reason(tracking):
+    supervisor, plant, ticks = tracking
+    outputs = _run(supervisor, plant, 2, ticks, lambda k, now: OdomSample(
+        now, plant.measure(), now, problem="orientation quaternion of norm 0"))
+    assert all(o.record.phase == Phase.STOPPED for o in outputs)
+    assert "odometry is invalid: orientation quaternion of norm 0" in outputs[-1].message
+    np.testing.assert_array_equal(outputs[-1].command, [0.0, 0.0])
+
+
+def _path(n=50, speed=0.2, start=(0.0, 0.0)):
+    times = np.arange(n) * 0.1
+    xy = np.column_stack([start[0] + speed * times, np.full(n, start[1])])
+    return times, xy
+
+
+@pytest.mark.parametrize(("kind", "expected"), [
+    ("long", "poses > max_reference_poses"),
+    ("frame", "frame 'map' is not the odometry's 'odom'"),
+    ("timeless", "strictly increasing times"),
+])
+def test_refused_references_are_visible_in_the_diagnostics(tracking, kind, expected):
+    supervisor, plant, ticks = tracking
+    times, xy = _path(supervisor.settings.max_reference_poses + 1 if kind == "long" else 50)
+    if kind == "timeless":
+        times = np.zeros_like(times)
+    before = supervisor.core.reference
+    assert supervisor.offer_reference(times, xy, "map" if kind == "frame" else "odom") is None
+    assert supervisor.core.reference is before
+    outputs = _run(supervisor, plant, 3, ticks)
+    assert all(o.level == Health.ERROR and expected in o.message for o in outputs)
+
+
+def test_a_too_fast_reference_is_slowed_down_and_a_far_one_warned(tracking):
+    supervisor, plant, ticks = tracking
+    times, xy = _path(speed=2.0, start=(10.0, 0.0))  # 2 m/s against v <= 1 m/s
+    followed = supervisor.offer_reference(times, xy, "odom")
+    assert followed is not None
+    assert followed.speed_range()["v_max"] == pytest.approx(1.0)
+    message = _run(supervisor, plant, 1, ticks)[0].message
+    assert "2.00x too fast for the bounds" in message and "m from the robot" in message

@@ -95,22 +95,32 @@ def _settings(args: argparse.Namespace) -> ControllerSettings:
     return load_controller_settings(path, overrides)
 
 
-def _sim_config(args: argparse.Namespace) -> Path | None:
-    """``--config`` if it has an 'ugv_sim:' section, else None (the packaged one)."""
+def _config_for(args: argparse.Namespace, node: str) -> Path | None:
+    """``--config`` if it has a section for ``node``, else None (the packaged file)."""
     if args.config is None:
         return None
     try:
-        read_params_file(args.config, "ugv_sim")
+        read_params_file(args.config, node)
     except ConfigError:
         return None
     return args.config
 
 
+def _sim_config(args: argparse.Namespace) -> Path | None:
+    """``--config`` if it has an 'ugv_sim:' section, else None (the packaged one)."""
+    return _config_for(args, "ugv_sim")
+
+
+def _params_file(args: argparse.Namespace, node: str) -> list[str]:
+    path = _config_for(args, node)
+    return ["--params-file", str(path.resolve())] if path else []
+
+
 def _commands(args: argparse.Namespace, settings: ControllerSettings,
               out: Path) -> dict[str, list[str]]:
-    common = ["--params-file", str(args.config.resolve())] if args.config else []
-    controller = [*common, "-p", f"method:={settings.method}", "-p", f"clock_mode:={args.clock}"]
-    sim = [*common, "-p", f"clock_mode:={args.clock}"]
+    controller = [*_params_file(args, "controller"), "-p", f"method:={settings.method}",
+                  "-p", f"clock_mode:={args.clock}"]
+    sim = [*_params_file(args, "ugv_sim"), "-p", f"clock_mode:={args.clock}"]
     if args.clock == "sim":
         controller += ["-p", "use_sim_time:=true"]
     record = not args.no_record and importlib.util.find_spec("kideepc_ros.nodes.recorder")

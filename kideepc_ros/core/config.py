@@ -118,6 +118,23 @@ class ControllerSettings:
     odom_future_tolerance: float = _spec(0.05, "s", "odometry stamped further than this ahead "
                                          "of the tick is refused (clock offset allowance)",
                                          low=0.0, high=1.0, node_only=True)
+    odom_jump_tolerance: list[float] = _spec(
+        [0.2, 0.3], "m, rad", "odometry that moved further than the bounds allow since the "
+        "last accepted sample by more than this (position, heading) is a glitch: ignored, or "
+        "after 3 consistent such samples a re-based frame (ours)", low=0.0, length=2,
+        low_open=True, node_only=True)
+    max_reference_poses: int = _spec(5000, "-", "a nav_msgs/Path on ~/reference with more poses "
+                                     "is refused unread (a long path must not stall the tick)",
+                                     low=2, high=1000000, node_only=True)
+    reference_any_frame: bool = _spec(False, "-", "accept a reference whose frame_id is not the "
+                                      "odometry's (no tf here: it is then used as if in the "
+                                      "odometry's frame)", node_only=True)
+    infeasible_reference: str = _spec("scale", "-", "a reference faster than the (v, omega) "
+                                      "bounds: scale (slow it down in time until it fits) or "
+                                      "refuse", choices=("scale", "refuse"), node_only=True)
+    reference_start_distance: float = _spec(1.0, "m", "a reference that starts further than "
+                                            "this from the robot is followed with a WARN",
+                                            low=0.0, low_open=True, node_only=True)
     grid_tolerance: float = _spec(0.03, "s", "wall clock: a tick later than this, or whose "
                                   "odometry had to be carried forward further than this, is "
                                   "used for control but kept out of the data window (ours)",

@@ -110,6 +110,7 @@ class RecedingHorizonController:
         self._reference_start = 0
         self._pending: tuple[np.ndarray, np.ndarray, bool] | None = None
         self._joins = False  # the next pair pushed into the data window joins its predecessor
+        self._rebased = False
         self._resync_needed = 0
         self._heading: float | None = None
         self._w = self.problem.initial_guess.copy()
@@ -129,6 +130,16 @@ class RecedingHorizonController:
             pose = self._last_pose()
             self.reference = reference.anchored(pose) if anchor else reference
             self._reference_start = self.tracking_step + 1
+
+    def rebase(self) -> bool:
+        """The odometry frame was re-based (e.g. the robot's odometry restarted at the origin):
+        a gap, the heading unwrapped afresh, and the built-in robot-anchored reference
+        restarted at the robot's new pose at the next tracking step. Returns False when the
+        reference was given in the old frame (a path): the caller must not track it."""
+        self.mark_gap()
+        self._heading = None
+        self._rebased = True
+        return self._anchor or self.phase == COLLECTING
 
     def mark_gap(self) -> None:
         """Measurements were missing or invalid: forget the pending pair and rebuild the
@@ -175,6 +186,11 @@ class RecedingHorizonController:
                      else self.data.count >= self.settings.data_length)
         if self.phase == COLLECTING and collected:
             self._start_tracking(state)
+        elif self._rebased and not self._resync_needed:  # restart once tracking resumes
+            if self.phase != COLLECTING and self._anchor:
+                self.reference = self._base_reference.anchored(state[:N_KIN])
+                self._reference_start = self.tracking_step + 1
+            self._rebased = False
         if self.phase == COLLECTING:
             # The multi-sine is T-periodic: after breaks in the collection it simply goes on.
             sample = self.data.count % len(self.excitation)

@@ -79,8 +79,41 @@ class SimulatedUGV:
         self.state = np.array([x, y, theta_end, v_end, omega_end])
         return self.state
 
+    def advance_held(self, start: float, end: float, command: HeldCommand) -> np.ndarray:
+        """Advance from time ``start`` to ``end`` (s) under the held ``command``, which may
+        time out in between (the plant then coasts on a zero command)."""
+        expiry = command.expiry()
+        if expiry is not None and start < expiry < end:
+            self.advance(expiry - start, command.at(start))
+            start = expiry
+        return self.advance(end - start, command.at(min(end, start + 1e-9)))
+
     def measure(self) -> np.ndarray:
         """The odometry reading: true state plus Gaussian noise (std from the settings)."""
         if not np.any(self._noise_std):
             return self.state.copy()
         return self.state + self._rng.normal(0.0, 1.0, 5) * self._noise_std
+
+
+class HeldCommand:
+    """The last command received and when (s, on the plant's clock); zero once it is older than
+    ``timeout``."""
+
+    def __init__(self, timeout: float) -> None:
+        self.timeout = timeout
+        self.value = np.zeros(2)
+        self.time: float | None = None
+
+    def set(self, value: np.ndarray, now: float) -> None:
+        """A new command at time ``now`` (s)."""
+        self.value, self.time = value, now
+
+    def at(self, now: float) -> np.ndarray:
+        """The command in force at ``now`` (s)."""
+        if self.time is None or now - self.time > self.timeout:
+            return np.zeros(2)
+        return self.value
+
+    def expiry(self) -> float | None:
+        """When the held command times out (s), None without one."""
+        return None if self.time is None else self.time + self.timeout

@@ -46,6 +46,13 @@ PE_RANK_TICKS = 20
 whenever the phase changes (e.g. when tracking starts)."""
 
 
+REBASE_SAMPLES = 3
+"""Consecutive odometry samples, consistent with each other but not with the last accepted
+one, that make a re-based frame (a single outlier is a glitch)."""
+NOTE_TICKS = 20
+"""Ticks a one-off event (a refused reference, a glitch) stays in the diagnostics (1 s)."""
+
+
 @dataclass(frozen=True)
 class OdomSample:
     """One odometry message as numbers.
@@ -54,11 +61,13 @@ class OdomSample:
         stamp: header stamp (s of ROS time).
         state: ``[p_x, p_y, yaw, v, omega]`` (m, m, rad, m/s, rad/s), shape (5,).
         received: when it arrived, on the same clock as the ticks (s); NaN if unknown.
+        problem: why the message itself is invalid (e.g. a zero quaternion), '' if it is not.
     """
 
     stamp: float
     state: np.ndarray
     received: float = math.nan
+    problem: str = ""
 
 
 @dataclass
@@ -80,6 +89,10 @@ class TickOutput:
     level: Health = Health.OK
     message: str = ""
     started: float = 0.0
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def carried_forward(state: np.ndarray, seconds: float) -> np.ndarray:
@@ -125,15 +138,131 @@ class Supervisor:
         self._pe = (0, self.core.pe_order * N_INPUT)
         self._pe_tick = -PE_RANK_TICKS
         self._pe_phase = ""
+        self._good: OdomSample | None = None  # the last accepted valid sample
+        self._candidates: list[OdomSample] = []
+        self._events: list[tuple[Health, str, int]] = []
+        self._awaiting_reference = False
 
     # ------------------------------------------------------------------------- inputs
     def add_odometry(self, sample: OdomSample) -> None:
-        """The newest odometry sample (used by the next tick)."""
-        self._odom = sample
+        """The newest odometry sample (used by the next tick), unless it jumped.
+
+        A sample whose pose moved further since the last accepted one than the bounds on v
+        and omega allow (plus ``odom_jump_tolerance``) is ignored as a glitch, so the ticks
+        go on with the last good sample until it goes stale; :data:`REBASE_SAMPLES` such
+        samples in a row that agree with each other are a re-based frame (e.g. the robot's
+        odometry restarted): accepted, with a gap and a WARN, and the robot-anchored built-in
+        reference restarts at the new pose (a path given in the old frame is dropped: the
+        robot stops until a new one arrives).
+        """
+        last = self._good
+        usable = not sample.problem and bool(np.all(np.isfinite(sample.state)))
+        jump = self._jump(last, sample) if usable and last is not None else ""
+        if not jump:
+            self._odom = sample  # an invalid one too: the tick stops on it
+            self._good = sample if usable else last
+            self._candidates.clear()
+            return
+        if self._candidates and self._jump(self._candidates[-1], sample):
+            self._candidates.clear()
+        self._candidates.append(sample)
+        if len(self._candidates) < REBASE_SAMPLES:
+            self._note(Health.WARN, f"odometry ignored: {jump}")
+            return
+        self._candidates.clear()
+        self._odom = self._good = sample
+        self._used_stamp = None
+        if self.core.rebase():
+            self._note(Health.WARN, f"odometry frame re-based ({jump}): resync, the reference "
+                       "restarts at the robot's new pose")
+        else:
+            self._awaiting_reference = True
+            self._note(Health.WARN, f"odometry frame re-based ({jump})")
+
+    def _jump(self, before: OdomSample, after: OdomSample) -> str:
+        """Why ``after`` cannot follow ``before`` ('' if it can): it moved further than the
+        velocity bounds allow in the time between their stamps, plus the tolerance."""
+        settings = self.settings
+        dt = abs(after.stamp - before.stamp)
+        v_max = max(abs(settings.x_dyn_min[0]), abs(settings.x_dyn_max[0]))
+        w_max = max(abs(settings.x_dyn_min[1]), abs(settings.x_dyn_max[1]))
+        moved = float(np.hypot(*(after.state[:2] - before.state[:2])))
+        turned = abs(_wrap(float(after.state[2] - before.state[2])))
+        tolerance_xy, tolerance_theta = settings.odom_jump_tolerance
+        if moved > v_max * dt + tolerance_xy:
+            return f"moved {moved:.2f} m in {dt:.3f} s"
+        if turned > w_max * dt + tolerance_theta:
+            return f"turned {turned:.2f} rad in {dt:.3f} s"
+        return ""
+
+    def _note(self, level: Health, text: str) -> None:
+        """A one-off event, shown in the diagnostics of the next :data:`NOTE_TICKS` ticks."""
+        self._events = [e for e in self._events if e[1] != text] + [(level, text, NOTE_TICKS)]
+
+    def reference_size_ok(self, poses: int) -> bool:
+        """Whether a reference of ``poses`` poses may be read at all (refused, with a note in
+        the diagnostics, above ``max_reference_poses``): check before converting a message."""
+        if poses <= self.settings.max_reference_poses:
+            return True
+        self._note(Health.ERROR, f"reference refused: {poses} poses > max_reference_poses "
+                   f"{self.settings.max_reference_poses}")
+        return False
+
+    def offer_reference(self, times: np.ndarray, xy: np.ndarray, frame: str = "",
+                        odom_frame: str = "odom") -> TimedPath | None:
+        """Check a reference (e.g. a ``nav_msgs/Path``) and follow it if it is acceptable.
+
+        Args:
+            times: pose times (s, from the first), shape (n,).
+            xy: positions (m), shape (n, 2).
+            frame: its frame id ('' = unstated).
+            odom_frame: the odometry's frame id.
+
+        Returns:
+            The reference followed (possibly slowed down, see ``infeasible_reference``), or
+            None when it was refused; either way the reason is in the diagnostics.
+        """
+        settings = self.settings
+        if not self.reference_size_ok(len(times)):
+            return None
+        if frame not in ("", odom_frame) and not settings.reference_any_frame:
+            self._note(Health.ERROR, f"reference refused: frame '{frame}' is not the "
+                       f"odometry's '{odom_frame}' (no tf here; reference_any_frame: true "
+                       "uses it as if it were)")
+            return None
+        try:
+            reference = TimedPath.from_waypoints(times, xy)
+        except ValueError as error:
+            self._note(Health.ERROR, f"reference refused: {error}")
+            return None
+        speeds = reference.speed_range()
+        v_bound, w_bound = settings.x_dyn_max
+        factor = max(speeds["v_max"] / v_bound, speeds["omega_max"] / w_bound)
+        if factor > 1.0:
+            if settings.infeasible_reference == "refuse":
+                self._note(Health.ERROR, f"reference refused: it needs v {speeds['v_max']:.2f} "
+                           f"m/s, omega {speeds['omega_max']:.2f} rad/s (bounds {v_bound:g}, "
+                           f"{w_bound:g})")
+                return None
+            reference = TimedPath(reference.times * factor, reference.xy, reference.heading)
+            self._note(Health.WARN, f"reference {factor:.2f}x too fast for the bounds: "
+                       f"followed {factor:.2f}x slower")
+        odom = self._odom
+        if odom is not None and np.all(np.isfinite(odom.state[:2])):
+            distance = float(np.hypot(*(reference.xy[0] - odom.state[:2])))
+            if distance > settings.reference_start_distance:
+                self._note(Health.WARN, f"reference starts {distance:.2f} m from the robot")
+        self.core.set_reference(reference)
+        self._awaiting_reference = False
+        self._note(Health.OK, f"following a {len(times)}-pose reference of "
+                   f"{reference.duration:.1f} s")
+        return reference
 
     def set_reference(self, reference: TimedPath) -> None:
-        """Follow ``reference`` from the next tracking step on."""
+        """Follow ``reference`` from the next tracking step on (no checks: see
+        :meth:`offer_reference`)."""
         self.core.set_reference(reference)
+        self._awaiting_reference = False
 
     def mark_gap(self) -> None:
         """The samples before and after now do not join up (e.g. ROS time jumped back)."""
@@ -153,7 +282,14 @@ class Supervisor:
         record = TickRecord(stamp=now, method=settings.method, jitter_ms=1e3 * jitter)
         output = TickOutput(np.zeros(N_INPUT), record, started=started)
         problem, mismatch = self._check_odometry(now, record)
+        if not problem and self._awaiting_reference:
+            problem = ("the odometry frame was re-based: the reference given in the old "
+                       "frame is dropped; send a new one on ~/reference")
         self.stamp_mismatches += mismatch
+        for level, text, _ in self._events:
+            output.notes.append((level, text))
+        self._events = [(level, text, left - 1) for level, text, left in self._events
+                        if left > 1]
         if problem:
             record.phase = Phase.STOPPED.value
             if self._odom is not None:
@@ -227,6 +363,8 @@ class Supervisor:
         age = now - odom.stamp
         record.odom_stamp = odom.stamp
         record.odom_age_ms = 1e3 * age
+        if odom.problem:
+            return f"odometry is invalid: {odom.problem}", False
         if not np.all(np.isfinite(odom.state)):
             return "odometry is not finite", False
         if -age > settings.odom_future_tolerance:

@@ -20,12 +20,15 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+import yaml
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
     ParameterType,
+    SetParametersResult,
 )
+from rclpy._rclpy_pybind11 import RCLError  # what rclpy.init raises on bad --ros-args
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -117,12 +120,81 @@ def declare_settings(node: Node, settings_type: type, yaml_name: str) -> Any:
             raise ConfigError(f"parameter '{spec.name}': {error}") from error
         values[spec.name] = list(value or []) if kind.endswith("[]") else value
     settings = from_mapping(settings_type, values, source=f"node {node.get_name()}")
+    _refuse_unknown_overrides(node, values)
     for name, descriptor in ranged.items():
         try:
             node.set_descriptor(name, descriptor)
         except Exception as error:  # not for a value validate() accepted
             raise ConfigError(f"parameter '{name}': {error}") from error
     return settings
+
+
+ROS_PARAMETERS = {"use_sim_time", "start_type_description_service"}
+"""Parameters rclpy declares on every node itself."""
+
+
+def _refuse_unknown_overrides(node: Node, declared: dict[str, Any]) -> None:
+    """A ``-p name:=value`` or params-file entry that names no parameter is an error, not a
+    silently ignored typo (``-p horizn:=10``), as the CLI refuses it."""
+    # rclpy keeps the overrides of this node (command line and params files) only in this
+    # attribute; there is no public accessor.
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    unknown = sorted(name for name in overrides if name not in declared
+                     and name not in ROS_PARAMETERS and not name.startswith("qos_overrides."))
+    if unknown:
+        raise ConfigError(f"unknown parameter(s) {', '.join(unknown)} for node "
+                          f"'{node.get_name()}'; known: {', '.join(sorted(declared))}")
+
+
+def keep_use_sim_time(node: Node) -> None:
+    """Make ``use_sim_time`` read-only from now on: switching the clock of a running
+    controller would silently stop its ticks (set it at start-up, with ``clock_mode``)."""
+    def refuse(parameters: list[Parameter]) -> SetParametersResult:
+        if any(p.name == "use_sim_time" for p in parameters):
+            return SetParametersResult(successful=False, reason=(
+                "use_sim_time is read-only while the node runs: restart it with "
+                "-p use_sim_time:=... (and the matching clock_mode)"))
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(refuse)
+
+
+def _ros_arguments(args: list[str]) -> list[str]:
+    """The tokens inside ``--ros-args ... [--]`` sections."""
+    out: list[str] = []
+    inside = False
+    for token in args:
+        if token == "--ros-args":
+            inside = True
+        elif token == "--":
+            inside = False
+        elif inside:
+            out.append(token)
+    return out
+
+
+def check_params_files(args: list[str], node_name: str) -> None:
+    """Every ``--params-file`` exists, parses, and has a section for ``node_name`` (or a
+    wildcard; not checked when ``node_name`` is empty); else a ConfigError naming the file
+    (rcl would end in a traceback, or ignore a file whose node name is misspelt)."""
+    tokens = _ros_arguments(args)
+    files = [tokens[i + 1] for i, token in enumerate(tokens[:-1]) if token == "--params-file"]
+    for name in files:
+        path = Path(name)
+        if not path.is_file():
+            raise ConfigError(f"--params-file {path}: no such file")
+        try:
+            document = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError) as error:
+            where = getattr(error, "problem_mark", None)
+            line = f" (line {where.line + 1})" if where is not None else ""
+            raise ConfigError(f"--params-file {path}: not a YAML parameter file{line}: "
+                              f"{getattr(error, 'problem', None) or error}") from None
+        sections = list(document) if isinstance(document, dict) else []
+        if node_name and not any(key.strip("/").split("/")[-1] in (node_name, "**", "*")
+                   for key in map(str, sections)):
+            raise ConfigError(f"--params-file {path} has no section for node '{node_name}' "
+                              f"(sections: {', '.join(map(str, sections)) or 'none'})")
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
@@ -138,9 +210,15 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     def request_stop(signum: int, _frame: Any) -> None:
         stop.append(signal.Signals(signum).name)
 
+    args = list(args if args is not None else sys.argv)
+    try:
+        check_params_files(args, getattr(factory, "NAME", ""))
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except (ConfigError, RCLError) as error:
+        print(f"[ERROR] invalid configuration: {str(error).split(', at ')[0]}", file=sys.stderr,
+              flush=True)
+        return 2
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=args if args is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
     code = 0
     try:

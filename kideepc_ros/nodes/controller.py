@@ -32,11 +32,10 @@ from rclpy.parameter import Parameter
 
 from ..core.config import ControllerSettings
 from ..core.controller import StepResult
-from ..core.reference import TimedPath
 from ..core.supervisor import OdomSample, Supervisor
 from ..core.trace import STATUS_NAME
 from . import messages
-from .common import declare_settings, run_node
+from .common import declare_settings, keep_use_sim_time, run_node
 from .path_cdr import PathPublisher
 from .ticks import tick_source
 
@@ -44,8 +43,10 @@ from .ticks import tick_source
 class ControllerNode(Node):
     """KiDeePC / DeePC / NMPC controller node; see the module docstring."""
 
+    NAME = "controller"
+
     def __init__(self) -> None:
-        super().__init__("controller")
+        super().__init__(self.NAME)
         self.settings: ControllerSettings = declare_settings(self, ControllerSettings,
                                                              "controller.yaml")
         s = self.settings
@@ -53,6 +54,7 @@ class ControllerNode(Node):
         if self.lockstep and not self.get_parameter("use_sim_time").value:
             self.get_logger().info("clock_mode sim: switching use_sim_time on")
             self.set_parameters([Parameter("use_sim_time", value=True)])
+        keep_use_sim_time(self)
         self.supervisor = Supervisor(s)
         self.get_logger().info(f"{s.method} ({s.solver}) built in "
                                f"{1e3 * self.supervisor.core.build_time:.0f} ms")
@@ -67,6 +69,7 @@ class ControllerNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 100)
         self.create_subscription(Odometry, "odom", self._on_odom, 10)
         self.create_subscription(Path, "~/reference", self._on_reference, 10)
+        self._odom_frame = messages.ODOM_FRAME
         self.ticks = tick_source(self, s, self._tick, self.supervisor.mark_gap)
 
     # -------------------------------------------------------------------------- inputs
@@ -74,24 +77,23 @@ class ControllerNode(Node):
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         # In lock-step the receive time says nothing (ROS time only moves with the sim).
         received = math.nan if self.lockstep else self.get_clock().now().nanoseconds * 1e-9
-        self.supervisor.add_odometry(OdomSample(stamp_ns * 1e-9, messages.odometry_state(msg),
-                                                received))
+        self._odom_frame = msg.header.frame_id or self._odom_frame
+        self.supervisor.add_odometry(OdomSample(
+            stamp_ns * 1e-9, messages.odometry_state(msg), received,
+            messages.orientation_problem(msg.pose.pose.orientation)))
         self.ticks.on_odometry(stamp_ns)
 
     def _on_reference(self, msg: Path) -> None:
+        if not self.supervisor.reference_size_ok(len(msg.poses)):
+            return  # refused unread: converting it would stall the ticks
         times, xy = messages.path_waypoints(msg)
-        if msg.header.frame_id not in ("", messages.ODOM_FRAME):
-            self.get_logger().warn(f"reference in frame '{msg.header.frame_id}' used as if "
-                                   f"in '{messages.ODOM_FRAME}' (no tf here)")
-        try:
-            reference = TimedPath.from_waypoints(times, xy)
-        except ValueError as error:
-            self.get_logger().error(f"ignored the path on ~/reference: {error} (the poses' "
-                                    "header stamps must increase)")
-            return
-        self.supervisor.set_reference(reference)
-        self.get_logger().info(f"following a {len(times)}-pose reference of "
-                               f"{reference.duration:.1f} s")
+        followed = self.supervisor.offer_reference(times, xy, msg.header.frame_id,
+                                                   self._odom_frame)
+        if followed is None:
+            self.get_logger().error("ignored the path on ~/reference (see /diagnostics)")
+        else:
+            self.get_logger().info(f"following a {len(times)}-pose reference of "
+                                   f"{followed.duration:.1f} s")
 
     # ---------------------------------------------------------------------------- tick
     def _tick(self, tick_ns: int, jitter_ns: int) -> None:

@@ -38,6 +38,20 @@ def quaternion_yaw(q: Quaternion) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
+QUATERNION_TOLERANCE = 0.01
+"""How far from 1 the norm of an orientation quaternion may be."""
+
+
+def orientation_problem(q: Quaternion) -> str:
+    """Why ``q`` is no rotation ('' if it is one): not finite, or its norm is not 1."""
+    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+    if not math.isfinite(norm):
+        return ""  # non-finite values are reported as such
+    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+        return f"orientation quaternion of norm {norm:.3f}"
+    return ""
+
+
 def odometry(state: np.ndarray, stamp_ns: int, pose_std: np.ndarray | None = None,
              twist_std: np.ndarray | None = None) -> Odometry:
     """``nav_msgs/Odometry`` of a state (5,) in frame ``odom``, child ``base_link``.

@@ -2,223 +2,43 @@
 
 Publishes ``nav_msgs/Odometry`` on ``odom`` (frame ``odom``, child ``base_link``) and applies
 the ``geometry_msgs/Twist`` received on ``cmd_vel`` (``linear.x`` = u_v, ``angular.z`` =
-u_omega, clipped; NaN -> 0). A command older than ``cmd_timeout`` is no longer applied.
-
-How the plant moves is the one thing the two clock modes change (parameter ``clock_mode``):
-
-- :class:`RealTimePlant` (``wall``): a robot in real time. The plant integrates exactly the
-  time that passed on the node's clock (command held, velocity lags solved exactly), up to
-  each odometry message (``odom_rate``, 50 Hz) and up to each new command, so a late timer
-  never loses simulated time and a command acts from the moment it arrives.
-- :class:`LockstepPlant` (``sim``): the node owns ROS time and publishes ``/clock``. Step k:
-  publish the odometry stamped k Ts, then ``/clock`` = k Ts; wait for the next ``cmd_vel``
-  (the command for step k), apply it for one Euler step of Ts (the paper's plant), repeat. If
-  no command arrives within ``step_timeout`` wall seconds the plant steps with the held
-  command, so a run is deterministic and as fast as the controller.
-
-Both start once ``subscribers`` nodes subscribe ``odom`` (sim clock: and ``/clock``, and a
-controller publishes ``cmd_vel``), at most :data:`START_WAIT` later, so a recording starts with
-the run's first sample.
+u_omega, clipped; NaN -> 0). A command older than ``cmd_timeout`` is no longer applied. How
+the plant moves in each clock mode (``clock_mode``: wall or sim) is in :mod:`.sim_steppers`.
 """
 
 from __future__ import annotations
 
 import sys
-import time
 
 import numpy as np
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ..core.config import SimSettings
-from ..core.plant import SimulatedUGV
+from ..core.plant import HeldCommand, SimulatedUGV
 from . import messages
-from .common import declare_settings, run_node
-
-START_WAIT = 10.0
-"""Wall seconds the first step waits for the expected subscribers."""
-POLL_PERIOD = 0.01
-"""Wall period (s) of the sim-clock supervisor (start-up matching, step time-out)."""
-CLOCK_REPUBLISH = 0.1
-"""Wall period (s) at which a waiting sim clock republishes ``/clock`` (it is best effort)."""
-
-
-class HeldCommand:
-    """The last command received and when (s, on the plant's clock); zero once it is older than
-    ``timeout``."""
-
-    def __init__(self, timeout: float) -> None:
-        self.timeout = timeout
-        self.value = np.zeros(2)
-        self.time: float | None = None
-
-    def set(self, value: np.ndarray, now: float) -> None:
-        """A new command at time ``now`` (s)."""
-        self.value, self.time = value, now
-
-    def at(self, now: float) -> np.ndarray:
-        """The command in force at ``now`` (s)."""
-        if self.time is None or now - self.time > self.timeout:
-            return np.zeros(2)
-        return self.value
-
-    def expiry(self) -> float | None:
-        """When the held command times out (s), None without one."""
-        return None if self.time is None else self.time + self.timeout
-
-
-class RealTimePlant:
-    """Wall clock: integrate the time that actually passed, publish odometry at ``odom_rate``."""
-
-    def __init__(self, node: UgvSimNode) -> None:
-        self.node = node
-        self._plant_ns: int | None = None  # plant time, node clock (ns); None before the start
-        self._wait_start = time.monotonic()
-        node.create_timer(1.0 / node.settings.odom_rate, self._on_timer)
-
-    def _now_ns(self) -> int:
-        return self.node.get_clock().now().nanoseconds
-
-    def _advance_to(self, now_ns: int) -> None:
-        """Integrate from the plant's time to ``now_ns`` with the commands held meanwhile."""
-        if self._plant_ns is None or now_ns <= self._plant_ns:
-            return
-        start, end = self._plant_ns * 1e-9, now_ns * 1e-9
-        command, plant = self.node.command, self.node.plant
-        expiry = command.expiry()
-        if expiry is not None and start < expiry < end:  # the command times out meanwhile
-            plant.advance(expiry - start, command.at(start))
-            start = expiry
-        plant.advance(end - start, command.at(start + 1e-9))
-        self._plant_ns = now_ns
-
-    def on_command(self, value: np.ndarray) -> None:
-        """Integrate up to now with the old command, then switch to the new one."""
-        now_ns = self._now_ns()
-        self._advance_to(now_ns)
-        self.node.command.set(value, now_ns * 1e-9)
-
-    def _on_timer(self) -> None:
-        node, now_ns = self.node, self._now_ns()
-        if self._plant_ns is None:
-            # The robot rests until every expected odom subscriber (e.g. a recorder) is
-            # matched, so a recording starts with the run's first sample.
-            waited = time.monotonic() - self._wait_start
-            if (node.odom_pub.get_subscription_count() < node.settings.subscribers
-                    and waited < START_WAIT):
-                return
-            self._plant_ns = now_ns
-        self._advance_to(now_ns)
-        node.publish_odom(now_ns)
-
-    def summary(self) -> str:
-        """What to log at shutdown."""
-        return "real-time plant stopped"
-
-
-class LockstepPlant:
-    """Sim clock: owns ROS time; one Euler step of Ts per command (see the module docstring)."""
-
-    def __init__(self, node: UgvSimNode) -> None:
-        self.node = node
-        self._step_ns = round(node.settings.sample_time * 1e9)
-        self.clock_pub = node.create_publisher(ClockMsg, "/clock", 10)
-        self.k = 0
-        self._started = False
-        self._waiting = False
-        self._wait_start = time.monotonic()
-        self._last_clock = 0.0
-        self.timeout_steps = 0
-        self._publish_clock()
-        node.create_timer(POLL_PERIOD, self._supervise,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
-
-    def _sim_time(self) -> float:
-        return self.k * self._step_ns * 1e-9
-
-    def on_command(self, value: np.ndarray) -> None:
-        """The command for step k: apply it and step at once if the step waits for it."""
-        self.node.command.set(value, self._sim_time())
-        if self._waiting:
-            self._advance()
-
-    def _publish_clock(self) -> None:
-        self.clock_pub.publish(ClockMsg(clock=messages.time_msg(self.k * self._step_ns)))
-        self._last_clock = time.monotonic()
-
-    def _publish_step(self) -> None:
-        """Odometry of step k, then ``/clock`` = k Ts; then wait for the command."""
-        self.node.publish_odom(self.k * self._step_ns)
-        self._publish_clock()
-        self._waiting = True
-        self._wait_start = time.monotonic()
-
-    def _advance(self) -> None:
-        """Apply the command for step k, step the plant, publish step k + 1."""
-        self._waiting = False
-        self.node.plant.step(self.node.command.at(self._sim_time()))
-        self.k += 1
-        self._publish_step()
-
-    def _controller_matched(self) -> bool:
-        node = self.node
-        return (node.odom_pub.get_subscription_count() > 0
-                and node.cmd_sub.get_publisher_count() > 0)
-
-    def _all_matched(self) -> bool:
-        """The controller and every expected subscriber (e.g. a recorder) see odom and /clock:
-        the first step then reaches all of them."""
-        wanted = self.node.settings.subscribers
-        return (self._controller_matched()
-                and self.node.odom_pub.get_subscription_count() >= wanted
-                and self.clock_pub.get_subscription_count() >= wanted)
-
-    def _supervise(self) -> None:
-        waited = time.monotonic() - self._wait_start
-        step_timeout = self.node.settings.step_timeout
-        if not self._started:
-            matched = self._all_matched()
-            # Without a controller, step after step_timeout; with one, give the other
-            # subscribers time to be discovered (up to START_WAIT) before starting without them.
-            if (matched or (waited > step_timeout
-                            and (not self._controller_matched() or waited > START_WAIT))):
-                self.node.get_logger().info(
-                    f"controller matched after {waited:.2f} s: stepping" if matched else
-                    f"no controller after step_timeout ({waited:.2f} s): stepping anyway")
-                self._started = True
-                self._publish_step()
-            elif time.monotonic() - self._last_clock > CLOCK_REPUBLISH:
-                self._publish_clock()
-            return
-        if self._waiting and waited > step_timeout:
-            self.timeout_steps += 1
-            self._advance()
-        elif self._waiting and time.monotonic() - self._last_clock > CLOCK_REPUBLISH:
-            self._publish_clock()
-
-    def summary(self) -> str:
-        """What to log at shutdown."""
-        return (f"stopped at step {self.k} (t = {self._sim_time():.2f} s); "
-                f"{self.timeout_steps} steps without a fresh command")
+from .common import declare_settings, keep_use_sim_time, run_node
+from .sim_steppers import plant_stepper
 
 
 class UgvSimNode(Node):
     """The simulated UGV; see the module docstring for the topics and clock modes."""
 
+    NAME = "ugv_sim"
+
     def __init__(self) -> None:
-        super().__init__("ugv_sim")
+        super().__init__(self.NAME)
         self.settings: SimSettings = declare_settings(self, SimSettings, "ugv_sim.yaml")
         s = self.settings
+        keep_use_sim_time(self)
         self.plant = SimulatedUGV(s)
         self._pose_std = np.asarray(s.pose_noise_std)
         self._twist_std = np.asarray(s.twist_noise_std)
         self.command = HeldCommand(s.cmd_timeout)
         self.odom_pub = self.create_publisher(Odometry, "odom", 10)
         self.cmd_sub = self.create_subscription(Twist, "cmd_vel", self._on_cmd, 10)
-        self.stepper = LockstepPlant(self) if s.clock_mode == "sim" else RealTimePlant(self)
+        self.stepper = plant_stepper(self)
         self.get_logger().info(
             f"UGV sim: Ts={s.sample_time} s, tau_v={s.tau_v} s, tau_omega={s.tau_omega} s, "
             f"clock {s.clock_mode}, cmd_timeout {s.cmd_timeout} s")
