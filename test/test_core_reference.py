@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from kideepc_ros.core.reference import TimedPath, builtin_reference, circle, figure_eight
+from kideepc_ros.core.reference import (
+    TimedPath,
+    builtin_reference,
+    circle,
+    figure_eight,
+    reference_from_path,
+    time_parametrised_path,
+)
 
 pytestmark: list = []  # fast tier: no ROS, no install
 
@@ -59,3 +66,115 @@ def test_invalid_paths_are_refused():
         TimedPath(np.array([0.0, 1.0]), np.array([[0.0, np.nan], [1.0, 1.0]]))
     with pytest.raises(ValueError):
         builtin_reference("square", [1.0, 1.0], 10.0)
+
+
+# ------------------------------------------------------------- geometry-only paths
+RECT = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 2.0], [0.0, 2.0], [0.0, 0.0]])
+TS = 0.05
+
+
+def _sampled(path, ts=TS):
+    """Poses at the controller's period, and the v, omega, dv/dt they ask for."""
+    poses = path.poses(np.arange(0.0, path.duration + ts, ts))
+    v = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1) / ts
+    omega = np.diff(poses[:, 2]) / ts
+    return poses, v, omega, np.diff(v) / ts
+
+
+def test_rectangle_heading_is_constant_along_each_side_and_turns_at_corners():
+    path = time_parametrised_path(RECT, 0.3, 0.5, 1.0, 0.5)
+    for side, (a, b) in enumerate(zip(RECT[:-1], RECT[1:], strict=True)):
+        along = b - a
+        offset = path.xy - a
+        on_side = (np.abs(along[0] * offset[:, 1] - along[1] * offset[:, 0]) < 1e-9) & (
+            np.linalg.norm(offset, axis=1) > 1e-6) & (np.linalg.norm(path.xy - b, axis=1) > 1e-6)
+        assert on_side.sum() > 100
+        np.testing.assert_allclose(path.heading[on_side], side * np.pi / 2.0, atol=1e-12)
+    # Corners reached exactly, at rest; the heading unwrapped to 3 pi / 2 at the end.
+    for corner in RECT[1:]:
+        assert np.min(np.linalg.norm(path.xy - corner, axis=1)) < 1e-12
+    assert path.heading[-1] == pytest.approx(1.5 * np.pi)
+    np.testing.assert_allclose(path.poses(path.duration + 5.0)[:2], RECT[-1], atol=1e-12)
+
+
+@pytest.mark.parametrize("options", [{}, {"spin_angle": 2.0}])  # turn in place / fillets
+def test_geometric_timing_respects_speed_turn_rate_and_acceleration(options):
+    path = time_parametrised_path(RECT, 0.3, 0.5, 1.0, 0.5, **options)
+    _, v, omega, dv = _sampled(path)
+    assert v.max() == pytest.approx(0.3, abs=1e-6)
+    assert np.abs(omega).max() <= 0.5 + 1e-3
+    assert np.abs(dv).max() <= 0.5 * 1.05  # sampling at Ts: within 5 %
+    # Curvature bound: v * |kappa| = |omega| wherever it moves and turns.
+    assert np.all(np.abs(omega[v > 1e-3]) <= 0.5 + 1e-3)
+    # Perimeter 10 m at 0.3 m/s plus the corners: not much longer.
+    assert 10.0 / 0.3 < path.duration < 10.0 / 0.3 + 4 * (np.pi / 2 / 0.5 + 2.0)
+
+
+def test_fillets_cut_a_gentle_bend_within_tolerance_and_keep_moving():
+    # A planner-style dense polyline: a half circle of radius 2 m in 60 points.
+    angle = np.linspace(0.0, np.pi, 60)
+    xy = np.column_stack([2.0 * np.cos(angle), 2.0 * np.sin(angle)])
+    path = time_parametrised_path(xy, 0.3, 0.5, 1.0, 0.5, corner_tolerance=0.01)
+    _, v, _, _ = _sampled(path)
+    moving = slice(int(1.0 / TS), -int(1.0 / TS))  # away from the start and the stop
+    assert v[moving].min() > 0.25
+    radius = np.linalg.norm(path.xy, axis=1)
+    assert np.all(radius <= 2.0 + 1e-9) and np.all(radius >= 2.0 * np.cos(np.pi / 118) - 0.01)
+
+
+def test_reference_from_path_uses_increasing_stamps_and_times_the_rest():
+    times = np.array([0.0, 10.0, 17.0, 27.0, 34.0])
+    timed = reference_from_path(times + 100.0, RECT, 0.3, 0.5)
+    np.testing.assert_allclose(timed.times, times)
+    geometric = time_parametrised_path(RECT, 0.3, 0.5)
+    for stamps in (np.zeros(5), np.full(5, 42.0), np.array([0.0, 1.0, 1.0, 2.0, 3.0]), None):
+        path = reference_from_path(stamps, RECT, 0.3, 0.5)
+        np.testing.assert_allclose(path.times, geometric.times)
+        np.testing.assert_allclose(path.heading, geometric.heading)
+
+
+@pytest.mark.parametrize(("xy", "message"), [
+    (np.zeros((1, 2)), "at least 2"),
+    (np.array([[0.0, 0.0], [np.nan, 1.0]]), "finite"),
+    (np.ones((4, 2)), "zero length"),
+])
+def test_reference_from_path_refuses_unusable_geometry(xy, message):
+    with pytest.raises(ValueError, match=message):
+        reference_from_path(np.zeros(len(xy)), xy, 0.3, 0.5)
+
+
+def test_waypoint_file_with_x_y_only_is_time_parametrised(tmp_path):
+    from kideepc_ros.cli.experiment import (
+        PATH_ACCELERATION,
+        PATH_SPEED,
+        PATH_TURN_RATE,
+        _read_waypoints,
+    )
+    expected = time_parametrised_path(RECT, PATH_SPEED, PATH_ACCELERATION,
+                                      omega_max=PATH_TURN_RATE)
+    for header in ("x,y\n", "# x,y\n", ""):
+        csv = tmp_path / "rect.csv"
+        csv.write_text(header + "\n".join(f"{x},{y}" for x, y in RECT) + "\n")
+        path = _read_waypoints(csv)
+        np.testing.assert_allclose(path.times, expected.times)
+        np.testing.assert_allclose(path.xy, expected.xy)
+    csv.write_text("t,x,y\n0,0,0\n1,1,0\n")
+    np.testing.assert_allclose(_read_waypoints(csv).times, [0.0, 1.0])
+
+
+@pytest.mark.parametrize("method", ["nmpc", "kideepc"])
+def test_rectangle_from_its_corners_is_tracked_closely(method):
+    from kideepc_ros.core.config import load_controller_settings, load_sim_settings
+    from kideepc_ros.core.experiment import run_closed_loop
+    settings = load_controller_settings(overrides={"method": method})
+    plant = load_sim_settings()
+    # A given path is used as-is in the odom frame: start it where tracking starts (the
+    # collection is deterministic), first side along the robot's heading.
+    start = run_closed_loop(settings, plant, 1).tracking().state[0]
+    c, s = np.cos(start[2]), np.sin(start[2])
+    corners = start[:2] + RECT @ np.array([[c, s], [-s, c]])
+    path = time_parametrised_path(corners, 0.3, 0.5, omega_max=0.5, initial_speed=start[3])
+    # 300 steps = 15 s: the first side, the first corner turned in place, part of the second.
+    errors = run_closed_loop(settings, plant, 300, path).tracking().errors
+    assert errors.mean() < 0.005
+    assert errors[20:].max() < 0.02

@@ -18,7 +18,7 @@ from tqdm import tqdm
 from ..core.config import ConfigError, load_controller_settings, load_sim_settings
 from ..core.experiment import run_closed_loop
 from ..core.metrics import summarize
-from ..core.reference import TimedPath
+from ..core.reference import TimedPath, reference_from_path
 from ..core.trace import Trace
 from ..report import comparison, plots
 
@@ -39,8 +39,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="override 'max_solve_time' (s); IPOPT needs more than the "
                         "20 Hz default to converge on this problem")
     parser.add_argument("--reference", metavar="NAME|CSV",
-                        help="figure_eight, circle, or a CSV file of timed waypoints "
-                        "'t,x,y' (s, m, m) in the odom frame")
+                        help="figure_eight, circle, or a CSV file of waypoints in the odom "
+                        "frame: 't,x,y' (s, m, m) timed, or 'x,y' (m, m) geometry only "
+                        f"(timed at {PATH_SPEED} m/s, {PATH_ACCELERATION} m/s^2)")
     parser.add_argument("--config", type=Path, help="controller params YAML "
                         "(default: the packaged config/controller.yaml)")
     parser.add_argument("--sim-config", type=Path, help="ugv_sim params YAML "
@@ -51,15 +52,54 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+PATH_SPEED = 0.3
+"""Cruise speed (m/s) of a waypoint file without times (proposed parameter ``path_speed``)."""
+PATH_ACCELERATION = 0.5
+"""Acceleration bound (m/s²) of a waypoint file without times (``path_acceleration``)."""
+PATH_TURN_RATE = 0.5
+"""|ω| bound (rad/s) of a waypoint file without times (``path_turn_rate``)."""
+
+
+def _numbers(line: str) -> bool:
+    try:
+        [float(cell) for cell in line.split(",")]
+    except ValueError:
+        return False
+    return True
+
+
 def _read_waypoints(path: Path) -> TimedPath:
+    """Waypoints ``t,x,y`` (timed as given) or ``x,y`` (geometry only: timed with
+    :data:`PATH_SPEED`, :data:`PATH_ACCELERATION`, :data:`PATH_TURN_RATE`); a header line of
+    column names (``x,y`` or ``t,x,y``, optionally after ``#``) may come first."""
     try:
-        table = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
-    except (OSError, ValueError) as error:
+        text = path.read_text().splitlines()
+    except OSError as error:
         raise ConfigError(f"cannot read waypoints from {path}: {error}") from error
-    if table.shape[1] != 3:
-        raise ConfigError(f"{path}: expected 3 columns t,x,y, got {table.shape[1]}")
+    header = next((line for line in text if line.strip()), "")
+    names = [n.strip().lower() for n in header.lstrip("#").split(",")]
+    rows = [line.split("#", 1)[0].strip() for line in text]
+    rows = [line for line in rows if line]
+    if rows and not _numbers(rows[0]):
+        rows = rows[1:]  # a header without '#'
     try:
-        return TimedPath.from_waypoints(table[:, 0], table[:, 1:3])
+        table = np.loadtxt(rows, delimiter=",", ndmin=2) if rows else np.zeros((0, 2))
+    except ValueError as error:
+        raise ConfigError(f"cannot read waypoints from {path}: {error}") from error
+    if table.shape[1] not in (2, 3):
+        raise ConfigError(f"{path}: expected columns t,x,y or x,y, got {table.shape[1]}")
+    if set(names) >= {"x", "y"} and len(names) == table.shape[1]:
+        columns = {name: table[:, i] for i, name in enumerate(names)}
+        times = columns.get("t")
+        xy = np.column_stack([columns["x"], columns["y"]])
+    else:
+        times = table[:, 0] if table.shape[1] == 3 else None
+        xy = table[:, -2:]
+    try:
+        if times is not None:
+            return TimedPath.from_waypoints(times, xy)
+        return reference_from_path(None, xy, PATH_SPEED, PATH_ACCELERATION,
+                                   omega_max=PATH_TURN_RATE)
     except ValueError as error:
         raise ConfigError(f"{path}: {error}") from error
 
