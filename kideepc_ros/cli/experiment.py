@@ -15,7 +15,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from ..core.config import ConfigError, load_controller_settings, load_sim_settings
+from ..core.config import (
+    ConfigError,
+    ControllerSettings,
+    load_controller_settings,
+    load_sim_settings,
+)
 from ..core.experiment import run_closed_loop
 from ..core.metrics import summarize
 from ..core.reference import TimedPath, reference_from_path
@@ -104,7 +109,14 @@ def _read_waypoints(path: Path) -> TimedPath:
         raise ConfigError(f"{path}: {error}") from error
 
 
-def _save_run(directory: Path, method: str, trace: Trace, metrics: dict) -> None:
+def _bounds(settings: ControllerSettings) -> dict[str, list[float]]:
+    """Input and velocity bounds of Fig. 2."""
+    return {"u_min": settings.u_min, "u_max": settings.u_max,
+            "x_dyn_min": settings.x_dyn_min, "x_dyn_max": settings.x_dyn_max}
+
+
+def _save_run(directory: Path, method: str, trace: Trace, metrics: dict,
+              settings: ControllerSettings) -> None:
     directory.mkdir(parents=True, exist_ok=True)
     (directory / "metrics.json").write_text(json.dumps(comparison.json_safe(metrics),
                                                        indent=2) + "\n")
@@ -117,7 +129,7 @@ def _save_run(directory: Path, method: str, trace: Trace, metrics: dict) -> None
     plots.fig1_tracking(directory / "fig1_tracking.png", {method: tracked},
                         title=f"Tracking performance ({method})")
     plots.fig2_inputs(directory / "fig2_inputs.png", {method: tracked},
-                      title=f"Control signals ({method})")
+                      title=f"Control signals ({method})", **_bounds(settings))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -156,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
         metrics = summarize(trace)
         metrics["solver"] = settings[method].solver
         results[method], traces[method] = metrics, trace
-        _save_run(args.out / method, method, trace, metrics)
+        _save_run(args.out / method, method, trace, metrics, settings[method])
         pe = metrics["excitation"]
         print(f"{method:8s} collection: PE rank {pe['rank']}/{pe['required']} "
               f"(order {pe['order']})")
@@ -168,6 +180,7 @@ def run(args: argparse.Namespace) -> int:
         comparison.write(args.out, results)
         tracked = {m: trace.tracking() for m, trace in traces.items()}
         plots.fig1_tracking(args.out / "fig1_tracking.png", tracked)
-        plots.fig2_inputs(args.out / "fig2_inputs.png", tracked)
+        plots.fig2_inputs(args.out / "fig2_inputs.png", tracked,
+                          **_bounds(settings[methods[0]]))
         print(f"comparison: {args.out / 'comparison.md'}")
     return 0

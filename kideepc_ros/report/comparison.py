@@ -17,23 +17,28 @@ PAPER = {
 """Zhang & Kayacan, Sec. III: mean Euclidean error and solver failures over 5000 steps."""
 
 ROWS = (
-    ("method", ("method",), "{}"),
     ("tracking steps", ("steps",), "{}"),
     ("mean error [m]", ("mean_error_m",), "{:.3f}"),
     ("RMS error [m]", ("rms_error_m",), "{:.3f}"),
     ("max error [m]", ("max_error_m",), "{:.3f}"),
     ("solver failures", ("solver_failures",), "{}"),
     ("mean abs Δu", ("mean_abs_du",), "{:.4f}"),
-    ("solve time median [ms]", ("solve_ms", "median"), "{:.2f}"),
-    ("solve time p99 [ms]", ("solve_ms", "p99"), "{:.2f}"),
-    ("solve time max [ms]", ("solve_ms", "max"), "{:.2f}"),
-    ("tick work p99 [ms]", ("work_ms", "p99"), "{:.2f}"),
-    ("tick jitter p99 [ms]", ("jitter_ms", "p99"), "{:.2f}"),
+    ("solve time [ms]", ("solve_ms",), "timing"),
+    ("tick work [ms]", ("work_ms",), "timing"),
+    ("tick jitter [ms]", ("jitter_ms",), "timing"),
     ("deadline misses", ("deadline_misses",), "{}"),
     ("stamp mismatches", ("stamp_mismatches",), "{}"),
     ("stale odometry ticks", ("stale_odom",), "{}"),
 )
-"""(row label, key path in a metrics record, format) of the markdown table."""
+"""(row label, key path in a metrics record, format) of the markdown table; format
+``timing`` renders a :func:`~kideepc_ros.core.metrics.timing_ms` record as
+median / p99 / max."""
+
+TIMING_CAPTION = ("Timing cells [ms]: median / p99 / max over the tracking ticks "
+                  "(solve: solver wall time; tick work: the whole control step; jitter: tick "
+                  "start after its scheduled time).")
+
+MISSING = "–"
 
 
 def json_safe(value: Any) -> Any:
@@ -49,12 +54,21 @@ def json_safe(value: Any) -> Any:
     return value
 
 
+def _number(value: Any) -> bool:
+    return value is not None and not (isinstance(value, float) and not math.isfinite(value))
+
+
 def _cell(record: Mapping[str, Any], path: tuple[str, ...], fmt: str) -> str:
     value: Any = record
     for key in path:
         value = value.get(key) if isinstance(value, Mapping) else None
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "–"
+    if fmt == "timing":
+        if not isinstance(value, Mapping) or not _number(value.get("median")):
+            return MISSING
+        return " / ".join(f"{value[k]:.2f}" if _number(value.get(k)) else MISSING
+                          for k in ("median", "p99", "max"))
+    if not _number(value):
+        return MISSING
     return fmt.format(value)
 
 
@@ -65,12 +79,23 @@ def comparison(runs: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
 
 
 def markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
-    """A markdown table, one column per run and per paper result, then each run's notes."""
+    """A markdown table, one column per run (headed by its name) and per paper result, then
+    a caption for the timing cells and each run's notes.
+
+    A row none of the runs has a value for is left out (the paper's columns alone compare
+    nothing).
+    """
     columns = {**runs, **PAPER}
     lines = ["| | " + " | ".join(columns) + " |", "|---|" + "---:|" * len(columns)]
+    timing = False
     for label, path, fmt in ROWS:
-        lines.append(f"| {label} | " + " | ".join(_cell(c, path, fmt) for c in columns.values())
-                     + " |")
+        cells = [_cell(c, path, fmt) for c in columns.values()]
+        if all(cell == MISSING for cell in cells[:len(runs)]):
+            continue
+        timing |= fmt == "timing"
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if timing:
+        lines += ["", TIMING_CAPTION]
     notes = [f"- {name}: {note}" for name, run in runs.items() for note in run.get("notes", [])]
     if notes:
         lines += ["", "Notes:", *notes]
