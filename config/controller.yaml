@@ -78,6 +78,14 @@ controller:
     reference_any_frame: false
     # a reference faster than the (v, omega) bounds: scale (slow it down in time until it fits) or refuse. [string] unit: -; one of scale|refuse
     infeasible_reference: scale
+    # cruise speed of a reference path without timing (equal or zero stamps, as a planner sends it; an x,y waypoint file) (ours). [double] unit: m/s; > 0.0, <= 10.0
+    path_speed: 0.3
+    # acceleration bound of such a path (ours). [double] unit: m/s^2; > 0.0
+    path_acceleration: 0.5
+    # |omega| bound of such a path: corners sharper than 60 deg are turned in place, bends at v <= rate / curvature (ours). [double] unit: rad/s; > 0.0
+    path_turn_rate: 0.5
+    # how far a rounded bend of such a path may cut inside its vertex (ours). [double] unit: m; >= 0.0
+    path_corner_tolerance: 0.05
     # a reference that starts further than this from the robot is followed with a WARN. [double] unit: m; > 0.0
     reference_start_distance: 1.0
     # wall clock: a tick later than this, or whose odometry had to be carried forward further than this, is used for control but kept out of the data window (ours). [double] unit: s; > 0.0, <= 1.0

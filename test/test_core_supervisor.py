@@ -212,18 +212,26 @@ def _path(n=50, speed=0.2, start=(0.0, 0.0)):
 @pytest.mark.parametrize(("kind", "expected"), [
     ("long", "poses > max_reference_poses"),
     ("frame", "frame 'map' is not the odometry's 'odom'"),
-    ("timeless", "strictly increasing times"),
+    ("zero-length", "zero length"),
 ])
 def test_refused_references_are_visible_in_the_diagnostics(tracking, kind, expected):
     supervisor, plant, ticks = tracking
     times, xy = _path(supervisor.settings.max_reference_poses + 1 if kind == "long" else 50)
-    if kind == "timeless":
-        times = np.zeros_like(times)
+    if kind == "zero-length":  # a planner path (no timing) that goes nowhere
+        times, xy = np.zeros_like(times), np.zeros_like(xy)
     before = supervisor.core.reference
     assert supervisor.offer_reference(times, xy, "map" if kind == "frame" else "odom") is None
     assert supervisor.core.reference is before
     outputs = _run(supervisor, plant, 3, ticks)
     assert all(o.level == Health.ERROR and expected in o.message for o in outputs)
+
+
+def test_a_planner_path_without_timing_is_time_parametrised(tracking):
+    supervisor, plant, ticks = tracking
+    _, xy = _path()
+    followed = supervisor.offer_reference(np.zeros(len(xy)), xy, "odom")  # all stamps zero
+    assert followed is not None
+    assert followed.speed_range()["v_max"] == pytest.approx(supervisor.settings.path_speed)
 
 
 def test_a_too_fast_reference_is_slowed_down_and_a_far_one_warned(tracking):

@@ -19,10 +19,11 @@ from ..core.config import (
     choices,
     load_controller_settings,
     load_sim_settings,
+    path_options,
 )
 from ..core.experiment import run_closed_loop
 from ..core.metrics import summarize
-from ..core.reference import TimedPath
+from ..core.reference import TimedPath, reference_from_path
 from ..core.trace import Trace
 from ..report import comparison, plots
 from .common import HelpFormatter, non_negative_int, plain, positive_float, positive_int, write_json
@@ -47,8 +48,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="override 'max_solve_time' (s); IPOPT needs more than the "
                         "20 Hz default to converge on this problem")
     parser.add_argument("--reference", metavar="NAME|CSV",
-                        help="figure_eight, circle, or a CSV file of timed waypoints "
-                        "'t,x,y' (s, m, m) in the odom frame")
+                        help="figure_eight, circle, or a CSV file of waypoints in the odom "
+                        "frame: 't,x,y' (s, m, m) timed, or 'x,y' (m, m) geometry only "
+                        "(timed with the path_speed, path_acceleration and path_turn_rate "
+                        "parameters)")
     parser.add_argument("--config", type=Path, help="controller params YAML "
                         "(default: the packaged config/controller.yaml)")
     parser.add_argument("--sim-config", type=Path, help="ugv_sim params YAML "
@@ -61,20 +64,57 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def _read_waypoints(path: Path) -> TimedPath:
+def _numbers(line: str) -> bool:
     try:
-        table = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
-    except (OSError, ValueError) as error:
+        [float(cell) for cell in line.split(",")]
+    except ValueError:
+        return False
+    return True
+
+
+def _read_waypoints(path: Path, settings: ControllerSettings) -> TimedPath:
+    """Waypoints ``t,x,y`` (timed as given) or ``x,y`` (geometry only: timed with the
+    ``path_*`` parameters of ``settings``); a header line of column names (``x,y`` or
+    ``t,x,y``, optionally after ``#``) may come first."""
+    try:
+        text = path.read_text().splitlines()
+    except OSError as error:
         raise ConfigError(f"cannot read waypoints from {path}: {error}") from error
-    if table.shape[1] != 3:
-        raise ConfigError(f"{path}: expected 3 columns t,x,y, got {table.shape[1]}")
+    header = next((line for line in text if line.strip()), "")
+    names = [n.strip().lower() for n in header.lstrip("#").split(",")]
+    rows = [line.split("#", 1)[0].strip() for line in text]
+    rows = [line for line in rows if line]
+    if rows and not _numbers(rows[0]):
+        rows = rows[1:]  # a header without '#'
     try:
-        return TimedPath.from_waypoints(table[:, 0], table[:, 1:3])
+        table = np.loadtxt(rows, delimiter=",", ndmin=2) if rows else np.zeros((0, 2))
+    except ValueError as error:
+        raise ConfigError(f"cannot read waypoints from {path}: {error}") from error
+    if table.shape[1] not in (2, 3):
+        raise ConfigError(f"{path}: expected columns t,x,y or x,y, got {table.shape[1]}")
+    if set(names) >= {"x", "y"} and len(names) == table.shape[1]:
+        columns = {name: table[:, i] for i, name in enumerate(names)}
+        times = columns.get("t")
+        xy = np.column_stack([columns["x"], columns["y"]])
+    else:
+        times = table[:, 0] if table.shape[1] == 3 else None
+        xy = table[:, -2:]
+    try:
+        if times is not None:
+            return TimedPath.from_waypoints(times, xy)
+        return reference_from_path(None, xy, **path_options(settings))
     except ValueError as error:
         raise ConfigError(f"{path}: {error}") from error
 
 
-def _save_run(directory: Path, method: str, trace: Trace, metrics: dict) -> None:
+def _bounds(settings: ControllerSettings) -> dict[str, list[float]]:
+    """Input and velocity bounds of Fig. 2."""
+    return {"u_min": settings.u_min, "u_max": settings.u_max,
+            "x_dyn_min": settings.x_dyn_min, "x_dyn_max": settings.x_dyn_max}
+
+
+def _save_run(directory: Path, method: str, trace: Trace, metrics: dict,
+              settings: ControllerSettings) -> None:
     directory.mkdir(parents=True, exist_ok=True)
     write_json(directory / "metrics.json", metrics)
     tracked = trace.tracking()
@@ -86,7 +126,7 @@ def _save_run(directory: Path, method: str, trace: Trace, metrics: dict) -> None
     plots.fig1_tracking(directory / "fig1_tracking.png", {method: tracked},
                         title=f"Tracking performance ({method})")
     plots.fig2_inputs(directory / "fig2_inputs.png", {method: tracked},
-                      title=f"Control signals ({method})")
+                      title=f"Control signals ({method})", **_bounds(settings))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -99,17 +139,17 @@ def run(args: argparse.Namespace) -> int:
         overrides["qp_solver"] = args.qp_solver
     if args.max_solve_time is not None:
         overrides["max_solve_time"] = args.max_solve_time
-    reference = None
     if args.reference in choices(ControllerSettings, "reference"):
         overrides["reference"] = args.reference
-    elif args.reference:
-        reference = _read_waypoints(Path(args.reference))
     if args.seed is not None:
         overrides["excitation_seed"] = args.seed
     plant = load_sim_settings(args.sim_config, {"noise_seed": args.seed}
                               if args.seed is not None else None)
     settings = {m: load_controller_settings(args.config, {**overrides, "method": m})
                 for m in methods}
+    reference = None
+    if args.reference and "reference" not in overrides:
+        reference = _read_waypoints(Path(args.reference), settings[methods[0]])
     results: dict[str, dict] = {}
     traces: dict[str, Trace] = {}
     for method in methods:
@@ -119,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
         metrics = summarize(trace)
         metrics["solver"] = settings[method].solver
         results[method], traces[method] = metrics, trace
-        _save_run(args.out / method, method, trace, metrics)
+        _save_run(args.out / method, method, trace, metrics, settings[method])
         pe = metrics["excitation"]
         print(f"{method:8s} collection: PE rank {pe['rank']}/{pe['required']} "
               f"(order {pe['order']})")
@@ -131,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
         comparison.write(args.out, results)
         tracked = {m: trace.tracking() for m, trace in traces.items()}
         plots.fig1_tracking(args.out / "fig1_tracking.png", tracked)
-        plots.fig2_inputs(args.out / "fig2_inputs.png", tracked)
+        plots.fig2_inputs(args.out / "fig2_inputs.png", tracked,
+                          **_bounds(settings[methods[0]]))
         print(f"comparison: {args.out / 'comparison.md'}")
     return 0

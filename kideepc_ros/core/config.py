@@ -132,6 +132,16 @@ class ControllerSettings:
     infeasible_reference: str = _spec("scale", "-", "a reference faster than the (v, omega) "
                                       "bounds: scale (slow it down in time until it fits) or "
                                       "refuse", choices=("scale", "refuse"), node_only=True)
+    path_speed: float = _spec(0.3, "m/s", "cruise speed of a reference path without timing "
+                              "(equal or zero stamps, as a planner sends it; an x,y waypoint "
+                              "file) (ours)", low=0.0, high=10.0, low_open=True)
+    path_acceleration: float = _spec(0.5, "m/s^2", "acceleration bound of such a path (ours)",
+                                     low=0.0, low_open=True)
+    path_turn_rate: float = _spec(0.5, "rad/s", "|omega| bound of such a path: corners sharper "
+                                  "than 60 deg are turned in place, bends at v <= rate / "
+                                  "curvature (ours)", low=0.0, low_open=True)
+    path_corner_tolerance: float = _spec(0.05, "m", "how far a rounded bend of such a path may "
+                                         "cut inside its vertex (ours)", low=0.0)
     reference_start_distance: float = _spec(1.0, "m", "a reference that starts further than "
                                             "this from the robot is followed with a WARN",
                                             low=0.0, low_open=True, node_only=True)
@@ -344,6 +354,14 @@ def pe_order(settings: ControllerSettings) -> int:
     return settings.window + order_bound(settings.method)
 
 
+def path_options(settings: ControllerSettings) -> dict[str, float]:
+    """Keyword arguments of :func:`~kideepc_ros.core.reference.reference_from_path` for a path
+    without timing, from the ``path_*`` parameters and the bounds."""
+    return {"speed": settings.path_speed, "acceleration": settings.path_acceleration,
+            "v_max": settings.x_dyn_max[0], "omega_max": settings.path_turn_rate,
+            "corner_tolerance": settings.path_corner_tolerance}
+
+
 def min_data_length(settings: ControllerSettings) -> int:
     """Smallest T for which u can be persistently exciting of order L + n.
 
@@ -361,6 +379,11 @@ def validate(settings: Any) -> Any:
         _check_pair(settings, "u_min", "u_max")
     if isinstance(settings, ControllerSettings):
         _check_pair(settings, "x_dyn_min", "x_dyn_max")
+        for name, bound, index in (("path_speed", "x_dyn_max", 0),
+                                   ("path_turn_rate", "x_dyn_max", 1)):
+            if getattr(settings, name) > getattr(settings, bound)[index]:
+                raise ConfigError(f"parameter '{name}' = {getattr(settings, name)} must be <= "
+                                  f"'{bound}'[{index}] = {getattr(settings, bound)[index]}")
         needed = min_data_length(settings)
         if settings.data_length < needed:
             raise ConfigError(

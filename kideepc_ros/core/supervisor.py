@@ -35,10 +35,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import ControllerSettings
+from .config import ControllerSettings, path_options
 from .controller import RecedingHorizonController, StepResult
 from .model import N_INPUT
-from .reference import TimedPath
+from .reference import TimedPath, reference_from_path
 from .trace import Health, Phase, TickRecord
 
 PE_RANK_TICKS = 20
@@ -212,6 +212,9 @@ class Supervisor:
                         odom_frame: str = "odom") -> TimedPath | None:
         """Check a reference (e.g. a ``nav_msgs/Path``) and follow it if it is acceptable.
 
+        Increasing pose times are its timing; without (all stamps equal or zero, as a planner
+        sends a path) it is time-parametrised with the ``path_*`` parameters.
+
         Args:
             times: pose times (s, from the first), shape (n,).
             xy: positions (m), shape (n, 2).
@@ -231,7 +234,7 @@ class Supervisor:
                        "uses it as if it were)")
             return None
         try:
-            reference = TimedPath.from_waypoints(times, xy)
+            reference = reference_from_path(times, xy, **path_options(settings))
         except ValueError as error:
             self._note(Health.ERROR, f"reference refused: {error}")
             return None
