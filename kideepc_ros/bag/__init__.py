@@ -15,8 +15,9 @@ rebuilds a complete bag from the chunks that reached the disk.
 from .reader import RECOVER_HINT, BagMessage, bag_topics, check_bag, open_bag, read_messages
 from .recover import RecoveryReport, recover
 from .topics import BagError, BagTopic, jazzy_typestore, message_definition, topic_from_type
-from .writer import ROSBAG2_VERSION, BagWriter
+from .writer import ROSBAG2_VERSION, BagWriteError, BagWriter, free_space
 
-__all__ = ["RECOVER_HINT", "ROSBAG2_VERSION", "BagError", "BagMessage", "BagTopic", "BagWriter",
-           "RecoveryReport", "bag_topics", "check_bag", "jazzy_typestore", "message_definition",
-           "open_bag", "read_messages", "recover", "topic_from_type"]
+__all__ = ["RECOVER_HINT", "ROSBAG2_VERSION", "BagError", "BagMessage", "BagTopic",
+           "BagWriteError", "BagWriter", "RecoveryReport", "bag_topics", "check_bag",
+           "free_space", "jazzy_typestore", "message_definition", "open_bag", "read_messages",
+           "recover", "topic_from_type"]

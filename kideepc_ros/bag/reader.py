@@ -24,8 +24,9 @@ def check_bag(path: str | os.PathLike) -> Path:
     """Check that ``path`` is a complete bag (directory or ``.mcap`` file); return it.
 
     Raises:
-        BagError: missing, not closed (no ``metadata.yaml``), truncated or corrupt; the message
-            names the file and what is wrong and suggests ``kideepc recover``.
+        BagError: missing, unreadable, not closed (no ``metadata.yaml``), truncated or corrupt;
+            the message names the file and what is wrong and, where it can help, suggests
+            ``kideepc recover``.
     """
     path = Path(path)
     if not path.exists():
@@ -36,11 +37,18 @@ def check_bag(path: str | os.PathLike) -> Path:
                         "crashed?)")
         raise BagError(f"{path}: not a rosbag2 bag (no metadata.yaml, no .mcap file)")
     files = sorted(path.glob("*.mcap")) if path.is_dir() else [path]
+    if path.is_dir():
+        files = [path / "metadata.yaml", *files]
     for file in files:
-        with file.open("rb") as stream:
-            head = stream.read(8)
-            stream.seek(max(0, file.stat().st_size - 8))
-            tail = stream.read(8)
+        try:
+            with file.open("rb") as stream:
+                head = stream.read(8)
+                stream.seek(max(0, file.stat().st_size - 8))
+                tail = stream.read(8)
+        except OSError as error:  # permissions, a failing disk: recover cannot read it either
+            raise BagError(f"{file}: cannot read: {error.strerror or error}") from error
+        if file.name == "metadata.yaml":
+            continue
         if head != b"\x89MCAP0\r\n":
             raise BagError(f"{file}: not an MCAP file (bad magic)")
         if tail != b"\x89MCAP0\r\n":

@@ -1,8 +1,14 @@
-"""Recovering a bag cut off by a crash: every intact MCAP chunk into a new, complete bag."""
+"""Recovering a bag cut off by a crash: every intact MCAP chunk into a new, complete bag.
+
+The new bag is written under a temporary sibling name and renamed when complete, so a failure
+(a full disk, an unreadable input) leaves no output that would block the retry. Free space is
+checked first against the size of the input.
+"""
 
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
 import struct
 import zlib
@@ -17,7 +23,10 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from rosbags.rosbag2.metadata import parse_qos
 
 from .topics import BagError, BagTopic
-from .writer import BagWriter
+from .writer import BagWriter, describe_space, free_space
+
+SPACE_MARGIN = 1 << 20
+"""Bytes needed beyond the input's size (summary, indexes, ``metadata.yaml``)."""
 
 
 @dataclass
@@ -83,9 +92,20 @@ def _mcap_files(source: Path) -> list[Path]:
         try:
             info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
             return [source / Path(p).name for p in info["relative_file_paths"]]
-        except (yaml.YAMLError, KeyError, TypeError):
+        except (OSError, yaml.YAMLError, KeyError, TypeError):
             pass
     return sorted(source.glob("*.mcap"))
+
+
+def _needed_bytes(files: list[Path]) -> int:
+    """Bytes the recovered bag may take: about its input (uncompressed, as written here)."""
+    total = 0
+    for file in files:
+        try:
+            total += file.stat().st_size
+        except OSError as error:
+            raise BagError(f"cannot read {file}: {error.strerror or error}") from error
+    return total + total // 10 + SPACE_MARGIN
 
 
 def recover(source: str | os.PathLike, output: str | os.PathLike | None = None
@@ -97,8 +117,9 @@ def recover(source: str | os.PathLike, output: str | os.PathLike | None = None
         output: new bag directory (default ``<source>-recovered``); never overwritten.
 
     Raises:
-        BagError: no intact message (nothing is left at ``output`` then), or ``output``
-            exists.
+        BagError: no intact message, ``output`` exists, an input file cannot be read, too
+            little free space for the output, or writing it failed. Nothing is left at
+            ``output`` then (it is written as a temporary sibling and renamed when complete).
     """
     source = Path(source)
     if not source.exists():
@@ -107,34 +128,63 @@ def recover(source: str | os.PathLike, output: str | os.PathLike | None = None
     if not files:
         raise BagError(f"{source}: no .mcap file to recover")
     output = Path(output) if output else source.with_name(source.stem + "-recovered")
+    if output.exists() or output.is_symlink():
+        raise BagError(f"{output} already exists: a bag is never overwritten; choose a new "
+                       "output path (--out)")
+    needed, free = _needed_bytes(files), free_space(output.parent)
+    if free is not None and free < needed:
+        raise BagError(f"cannot recover {source} into {output}: needs about "
+                       f"{needed / 2**20:.1f} MiB, {describe_space(free)} there; free some "
+                       "space or choose another --out")
+    partial = output.with_name(f".{output.name}.partial-{os.getpid()}-{secrets.token_hex(3)}")
+    try:
+        report = _recover_into(source, files, partial, output.name)
+        if output.exists() or output.is_symlink():
+            raise BagError(f"{output} appeared while recovering: a bag is never overwritten")
+        try:
+            os.rename(partial, output)
+        except OSError as error:
+            raise BagError(f"cannot rename {partial} to {output}: "
+                           f"{error.strerror or error}") from error
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    report.output = output
+    return report
+
+
+def _recover_into(source: Path, files: list[Path], output: Path, name: str) -> RecoveryReport:
+    """:func:`recover` into directory ``output`` (bag name ``name``)."""
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     problems: list[str] = []
     complete = True
     last = 0
-    with BagWriter(output) as writer:
+    with BagWriter(output, name=name) as writer:
         for file in files:
             scan = _Scan(file)
-            for record in scan.records():
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                    schema = schemas.get(record.schema_id)
-                    if schema is not None and not writer.has_topic(record.topic):
-                        writer.add_topic(_topic_of(record, schema))
-                elif record.channel_id in channels:
-                    topic = channels[record.channel_id].topic
-                    if writer.has_topic(topic):
-                        writer.write(topic, record.data, record.log_time, record.publish_time,
-                                     record.sequence)
-                        last = max(last, record.log_time)
+            try:
+                for record in scan.records():
+                    if isinstance(record, Schema):
+                        schemas[record.id] = record
+                    elif isinstance(record, Channel):
+                        channels[record.id] = record
+                        schema = schemas.get(record.schema_id)
+                        if schema is not None and not writer.has_topic(record.topic):
+                            writer.add_topic(_topic_of(record, schema))
+                    elif record.channel_id in channels:
+                        topic = channels[record.channel_id].topic
+                        if writer.has_topic(topic):
+                            writer.write(topic, record.data, record.log_time,
+                                         record.publish_time, record.sequence)
+                            last = max(last, record.log_time)
+            except OSError as error:  # not the bytes: the file (permissions, a failing disk)
+                raise BagError(f"cannot read {file}: {error.strerror or error}") from error
             complete = complete and scan.complete
             if scan.problem:
                 problems.append(scan.problem)
         counts = writer.counts
-    if not sum(counts.values()):
-        shutil.rmtree(output)  # created above, holds nothing
-        raise BagError(f"{source}: no intact message to recover"
-                       + (f" ({'; '.join(problems)})" if problems else ""))
+        if not sum(counts.values()):
+            raise BagError(f"{source}: no intact message to recover"
+                           + (f" ({'; '.join(problems)})" if problems else ""))
     return RecoveryReport(source, output, counts, complete, "; ".join(problems), last)

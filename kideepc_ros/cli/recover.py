@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
-from ..bag import BagError, recover
+from ..bag import recover
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -16,7 +15,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "recover", help="write a complete bag from a truncated one (recorder killed)",
         description="Read every intact MCAP chunk of BAG (a bag directory or .mcap file, e.g. "
         "left by a recorder killed with SIGKILL or a power cut) and write them as a new, "
-        "complete rosbag2/MCAP bag. BAG itself is not modified.")
+        "complete rosbag2/MCAP bag. BAG itself is not modified. The new bag is written under a "
+        "temporary name next to NEW and renamed when complete: a failure (e.g. a full disk) "
+        "leaves nothing at NEW.")
     parser.add_argument("bag", type=Path, metavar="BAG", help="damaged bag")
     parser.add_argument("--out", type=Path, metavar="NEW", default=None,
                         help="new bag directory (default BAG-recovered; never overwritten)")
@@ -24,12 +25,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Recover and report per topic; 1 (with a message) if nothing could be written."""
-    try:
-        report = recover(args.bag, args.out)
-    except BagError as error:
-        print(f"kideepc recover: {error}", file=sys.stderr)
-        return 1
+    """Recover and report per topic.
+
+    Raises:
+        BagError: nothing recoverable, unreadable input, too little space, a failed write
+            (one line and status 1 from :func:`kideepc_ros.cli.main`; no output is left).
+    """
+    report = recover(args.bag, args.out)
     total = sum(report.counts.values())
     print(f"recovered {total} messages from {report.source} into {report.output}")
     for topic, count in report.counts.items():

@@ -17,6 +17,12 @@ Parameters (:class:`~kideepc_ros.core.config.RecorderSettings`, ``config/recorde
     topics (string[]): extra topics, ``name`` (type discovered) or ``name:pkg/msg/Type``.
 
 SIGINT/SIGTERM drain what has arrived, finish the bag (``metadata.yaml``) and exit 0.
+
+A full or failing disk (any ``OSError`` writing, flushing or fsyncing the bag) logs one ERROR
+line (the file, the error, the free space), stops writing at once and exits with status 1
+(status 2 stays for a bad configuration, e.g. an existing ``output``). The bag is left without
+``metadata.yaml``, with every chunk flushed before the failure intact: ``kideepc recover``
+writes a complete bag from it.
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 
-from ..bag import BagError, BagWriter, message_definition, topic_from_type
+from ..bag import BagError, BagWriteError, BagWriter, message_definition, topic_from_type
 from ..core.config import ConfigError, RecorderSettings
 from .bag_ros import bag_qos, message_class, subscription_qos
 from .common import declare_settings, run_node
@@ -85,6 +91,7 @@ class Recorder(Node):
         self._skipped: set[str] = set()
         self._subs: dict[str, tuple[Any, str, bool]] = {}  # subscription, type, reliable
         self.received = 0
+        self.exit_code = 0
         path = output or time.strftime("runs/bag-%Y%m%d-%H%M%S")
         try:
             self._writer = BagWriter(path, flush_period=flush_period)
@@ -143,38 +150,81 @@ class Recorder(Node):
         with signals_deferred():
             self._writer.add_topic(topic)
 
+    def _failed(self, error: BagWriteError) -> None:
+        """Writing failed: say so once, record nothing more, end the node (status 1)."""
+        if self.exit_code == 0:
+            self.exit_code = 1
+            self.get_logger().error(f"recording stopped: {error}")
+        for subscription, _, _ in self._subs.values():
+            self.destroy_subscription(subscription)
+        self._subs.clear()
+        self._skipped.update(self._wanted)  # no resubscription by _discover
+        self.context.try_shutdown()
+
     def _on_message(self, name: str, msgtype: str, data: bytes, info: dict[str, Any]) -> None:
+        if self._writer.failure is not None:
+            return
         now = self.get_clock().now().nanoseconds
-        if not self._writer.has_topic(name):
-            self._register(name, msgtype)
-        with signals_deferred():
-            self._writer.write(name, data, now, info.get("source_timestamp") or None,
-                               info.get("publication_sequence_number") or 0)
+        try:
+            if not self._writer.has_topic(name):
+                self._register(name, msgtype)
+            with signals_deferred():
+                self._writer.write(name, data, now, info.get("source_timestamp") or None,
+                                   info.get("publication_sequence_number") or 0)
+        except BagWriteError as error:
+            self._failed(error)
+            return
         self.received += 1
 
     def _flush(self) -> None:
-        with signals_deferred():
-            self._writer.flush()
+        if self._writer.failure is not None:
+            return
+        try:
+            with signals_deferred():
+                self._writer.flush()
+        except BagWriteError as error:
+            self._failed(error)
+
+    def _close(self) -> dict[str, int] | None:
+        """Finish the bag; None if writing failed (now, with its summary, or before)."""
+        try:
+            return self._writer.close()
+        except BagWriteError as error:
+            if self.exit_code == 0:
+                self.exit_code = 1
+                self.get_logger().error(f"recording stopped: {error}")
+            return None
 
     def on_shutdown(self) -> None:
-        """Write what has already arrived, then finish the bag."""
+        """Write what has already arrived, then finish the bag (not after a write failure)."""
         deadline = time.monotonic() + 2.0
         try:
-            while time.monotonic() < deadline:
+            while (time.monotonic() < deadline and self._writer.failure is None
+                   and self.context.ok()):
                 before = self.received
                 rclpy.spin_once(self, timeout_sec=0.05)
                 if self.received == before:
                     break
         finally:
-            counts = self._writer.close()
+            counts = self._close()
+        if counts is None:
+            return
         summary = ", ".join(f"{t}: {n}" for t, n in counts.items()) or "no topics"
         self.get_logger().info(f"bag closed: {self._writer.path} ({sum(counts.values())} "
                                f"messages; {summary})")
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point of ``recorder``."""
-    return run_node(Recorder, args)
+    """Entry point of ``recorder``: 0 after SIGINT/SIGTERM, 1 if writing the bag failed, 2 on
+    a bad configuration."""
+    nodes: list[Recorder] = []
+
+    def factory() -> Recorder:
+        nodes.append(Recorder())
+        return nodes[-1]
+
+    code = run_node(factory, args)
+    return code or (nodes[0].exit_code if nodes else 0)
 
 
 if __name__ == "__main__":
