@@ -1,11 +1,13 @@
 """The recorder node with publishers in this process: what was sent is what two independent
-readers get back; SIGKILL loses at most about one flush period; an existing path is refused."""
+readers get back; SIGKILL loses at most about one flush period; an existing path is refused;
+a full disk (``ulimit -f``: writes past the limit fail with EFBIG) ends it with one line."""
 
 from __future__ import annotations
 
 import math
 import os
 import signal
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -30,6 +32,7 @@ from kideepc_ros.bag import BagError, check_bag, jazzy_typestore, read_messages
 from kideepc_ros.cli import main
 from kideepc_ros.core.config import RecorderSettings, config_dir
 from kideepc_ros.core.trace import STATUS_NAME, TickRecord
+from kideepc_ros.launch import processes
 from kideepc_ros.nodes.common import declare_settings
 
 pytestmark = [pytest.mark.ros]
@@ -150,6 +153,47 @@ def test_sigkill_loses_at_most_one_flush_period(ros: RosSession, tmp_path: Path)
           f"= the last {lost_seconds:.2f} s")
     assert len(got) > 0
     assert lost_seconds <= FLUSH_PERIOD + LOSS_MARGIN, (len(sent), len(got), lost_seconds)
+
+
+FILE_LIMIT = 1 << 20
+"""RLIMIT_FSIZE of the recorder in the full-disk test (bytes)."""
+
+WITH_FILE_LIMIT = ("import os, resource, sys\n"
+                   "limit = int(sys.argv[1])\n"
+                   "resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))\n"
+                   "os.execv(sys.argv[2], sys.argv[2:])\n")
+"""Runs a command with ``ulimit -f`` in bytes (Python ignores SIGXFSZ: writes get EFBIG)."""
+
+
+def test_full_disk_stops_with_one_line_and_a_recoverable_bag(ros: RosSession,  # noqa: F811
+                                                             tmp_path: Path) -> None:
+    bag = tmp_path / "full"
+    command = [sys.executable, "-c", WITH_FILE_LIMIT, str(FILE_LIMIT), *processes.node_command(
+        "recorder", ["-p", f"output:={bag}", "-p", "flush_period:=0.2",
+                     "-p", "topics:=['/chatter:std_msgs/msg/String']"])]
+    recorder = ros.children["recorder"] = processes.start(command, ros.env,
+                                                          tmp_path / "recorder.log")
+    publisher = ros.node.create_publisher(String, "/chatter", QoSProfile(depth=100))
+    ros.wait_matched(publisher, alive=("recorder",))
+    sent = 0
+    deadline = time.monotonic() + 60.0
+    while recorder.poll() is None and time.monotonic() < deadline:  # ~1 MB/s: full in ~1 s
+        publisher.publish(String(data=f"{sent:08d} " + "x" * 10_000))
+        sent += 1
+        ros.executor.spin_once(timeout_sec=0.01)
+    assert recorder.wait(timeout=30) == 1, ros.log("recorder")
+
+    log = ros.log("recorder")
+    errors = [line for line in log.splitlines() if "ERROR" in line]
+    assert len(errors) == 1 and "Traceback" not in log, log
+    assert f"writing {bag / 'full_0.mcap'} failed: File too large (EFBIG)" in errors[0], log
+    assert "MiB free" in errors[0] and f"kideepc recover {bag}" in errors[0]
+    assert (bag / "full_0.mcap").stat().st_size <= FILE_LIMIT
+    assert not (bag / "metadata.yaml").exists()
+    new = tmp_path / "recovered"
+    assert main(["recover", str(bag), "--out", str(new)]) == 0
+    got = [int(m.msg.data.split()[0]) for m in read_messages(new, ["/chatter"])]
+    assert 0 < len(got) < sent and got == list(range(len(got))), (sent, got)
 
 
 def test_existing_output_is_refused(tmp_path: Path) -> None:

@@ -1,10 +1,14 @@
 """kideepc_ros.bag without ROS: what it writes is read back by two independent readers, it
-never overwrites, and a bag cut off by a crash is recovered up to its last flush."""
+never overwrites, a bag cut off by a crash is recovered up to its last flush, and a full or
+failing disk (injected: ``os.write``/``os.fsync`` fail) stops the writer with one error."""
 
 from __future__ import annotations
 
+import errno
+import os
 import shutil
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -15,6 +19,7 @@ from rosbags.highlevel import AnyReader
 
 from kideepc_ros.bag import (
     BagError,
+    BagWriteError,
     BagWriter,
     check_bag,
     jazzy_typestore,
@@ -149,3 +154,87 @@ def test_truncated_and_corrupt_files_recover_the_intact_chunks(tmp_path: Path) -
     report = recover(bad, tmp_path / "bad-new")
     assert report.counts == {"/odom": 20, "/cmd_vel": 20}  # the chunks before the bad one
     assert "CRC" in report.problem or "crc" in report.problem
+
+
+class _FailingDisk:
+    """``os.write``/``os.fsync`` of one file descriptor failing like a full or broken disk:
+    writes succeed up to ``budget`` bytes (the last one short, as the kernel does), then raise
+    ``error``; ``fsync_error`` makes fsync fail instead."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch, fd: int, budget: int = 0,
+                 error: int = errno.ENOSPC, fsync_error: int | None = None) -> None:
+        self.fd, self.budget, self.error, self.calls = fd, budget, error, 0
+        real_write, real_fsync = os.write, os.fsync
+
+        def write(fd: int, data: Any) -> int:
+            if fd != self.fd:
+                return real_write(fd, data)
+            self.calls += 1
+            if self.budget <= 0:
+                raise OSError(self.error, os.strerror(self.error))
+            done = real_write(fd, bytes(data)[: self.budget])
+            self.budget -= done
+            return done
+
+        def fsync(fd: int) -> None:
+            if fd == self.fd and fsync_error is not None:
+                self.calls += 1
+                raise OSError(fsync_error, os.strerror(fsync_error))
+            real_fsync(fd)
+
+        monkeypatch.setattr(os, "write", write)
+        monkeypatch.setattr(os, "fsync", fsync)
+
+
+@pytest.mark.parametrize("failure", ["ENOSPC in a write", "EIO in fsync"])
+def test_failing_disk_stops_the_writer_and_leaves_a_recoverable_bag(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, failure: str) -> None:
+    bag = tmp_path / "full"
+    writer = _open(bag, flush_period=3600.0)
+    _write(writer, 0, 30)
+    writer.flush()  # on the disk: must survive whatever follows
+    disk = (_FailingDisk(monkeypatch, writer._stream.fd, budget=300)
+            if failure.startswith("ENOSPC") else
+            _FailingDisk(monkeypatch, writer._stream.fd, budget=1 << 30, fsync_error=errno.EIO))
+    _write(writer, 30, 10)
+    with pytest.raises(BagWriteError) as caught:
+        writer.flush()
+    message = str(caught.value)
+    assert "\n" not in message and str(bag / "full_0.mcap") in message
+    assert ("No space left on device (ENOSPC)" in message if failure.startswith("ENOSPC")
+            else "fsyncing" in message and "(EIO)" in message)
+    assert "MiB free" in message and f"kideepc recover {bag}" in message
+    calls = disk.calls
+    with pytest.raises(BagWriteError):  # the same error again, and nothing more written
+        _write(writer, 40, 1)
+    with pytest.raises(BagWriteError):
+        writer.flush()
+    with pytest.raises(BagWriteError):
+        writer.close()
+    assert disk.calls == calls and writer.closed
+    monkeypatch.undo()
+
+    assert not (bag / "metadata.yaml").exists()
+    with pytest.raises(BagError, match=r"not closed.*kideepc recover"):
+        check_bag(bag)
+    report = recover(bag)
+    assert report.counts["/odom"] >= 30 and report.counts["/cmd_vel"] >= 30
+    odom = [m.msg.pose.pose.position.x for m in read_messages(report.output, ["/odom"])]
+    assert odom == [float(i) for i in range(len(odom))]
+
+
+def test_a_bag_that_cannot_be_created_leaves_nothing(tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    real_write = os.write
+
+    def full(fd: int, data: Any) -> int:
+        if os.readlink(f"/proc/self/fd/{fd}").endswith(".mcap"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_write(fd, data)
+
+    monkeypatch.setattr(os, "write", full)
+    with pytest.raises(BagError, match=r"cannot create bag .*No space left on device.*MiB free"):
+        BagWriter(tmp_path / "new")
+    monkeypatch.undo()
+    assert not (tmp_path / "new").exists()
+    BagWriter(tmp_path / "new").close()  # the retry is not blocked
