@@ -12,3 +12,7 @@ replay:
     publish_clock: false
     # before playing, wait up to 10 s until every topic has at least this many subscribers (0: start at once). [integer] unit: -; >= 0
     wait_for_subscribers: 0
+    # namespace the recorded topics are republished under (/odom -> /replay/odom), so a replay never drives a live robot; empty: the original names (explicitly); /clock from publish_clock stays /clock. [string] unit: -
+    prefix: "/replay"
+    # recorded topics to republish, by their original names (empty: all of the bag's). [string[]] unit: -
+    topics: []

@@ -191,6 +191,12 @@ class ReplaySettings:
     wait_for_subscribers: int = _spec(0, "-", "before playing, wait up to 10 s until every "
                                       "topic has at least this many subscribers (0: start at "
                                       "once)", low=0)
+    prefix: str = _spec("/replay", "-", "namespace the recorded topics are republished "
+                        "under (/odom -> /replay/odom), so a replay never drives a live robot; "
+                        "empty: the original names (explicitly); /clock from publish_clock "
+                        "stays /clock")
+    topics: list[str] = _spec([], "-", "recorded topics to republish, by their original names "
+                              "(empty: all of the bag's)")
 
 
 NODE_SETTINGS: dict[str, type] = {"controller": ControllerSettings, "ugv_sim": SimSettings,

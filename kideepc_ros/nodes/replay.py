@@ -1,8 +1,15 @@
-"""``replay``: republishes a recorded bag on its original topics at the recorded pace.
+"""``replay``: republishes a recorded bag at the recorded pace, under ``/replay`` by default.
 
 Messages are published as the recorded CDR bytes (never decoded), each at its receive time
 relative to the first, divided by ``rate``, with the recorded reliability and durability, so
 RViz, Foxglove or another controller can consume them. The node exits 0 at the end of the bag.
+
+A replay never drives a live robot unasked: by default every topic is republished under
+``prefix`` (``/odom`` -> ``/replay/odom``, ``/cmd_vel`` -> ``/replay/cmd_vel``), so a running
+sim or robot next to it sees nothing on its own topics. ``prefix: ""`` republishes on the
+original names, which has to be asked for; ``topics`` picks the recorded topics to replay.
+The ``/clock`` of ``publish_clock`` is always ``/clock`` (it is the replay's time source for
+``use_sim_time`` nodes); a *recorded* ``/clock`` is a topic like the others (``/replay/clock``).
 
 Parameters (:class:`~kideepc_ros.core.config.ReplaySettings`, ``config/replay.yaml``):
     bag (string): bag directory (required).
@@ -11,6 +18,10 @@ Parameters (:class:`~kideepc_ros.core.config.ReplaySettings`, ``config/replay.ya
         instead of any recorded ``/clock`` (default false).
     wait_for_subscribers (int): before playing, wait up to 10 s until every topic has at least
         this many subscribers (default 0: start at once).
+    prefix (string): namespace of the republished topics (default ``/replay``; ``""``: the
+        original names). Must be ``""`` or an absolute topic name (exit 2 otherwise).
+    topics (string[]): original names of the recorded topics to republish (default: all); a
+        name the bag does not have is an error (exit 2).
 """
 
 from __future__ import annotations
@@ -22,6 +33,7 @@ from typing import Any
 
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosgraph_msgs.msg import Clock
 
 from ..bag import BagError, check_bag, open_bag
@@ -39,6 +51,38 @@ ACK_TIMEOUT = 1.0
 """Seconds to wait at the end for reliable subscribers to acknowledge the last messages."""
 
 
+def _absolute(name: str) -> str:
+    return name if name.startswith("/") else f"/{name}"
+
+
+def replay_name(prefix: str, topic: str) -> str:
+    """Where recorded ``topic`` is republished: ``/replay`` + ``/odom`` -> ``/replay/odom``."""
+    return _absolute(topic) if not prefix else prefix + _absolute(topic)
+
+
+def _check_prefix(prefix: str) -> str:
+    if prefix:
+        try:
+            validate_full_topic_name(prefix)
+        except Exception as error:  # rclpy's InvalidTopicNameException, a multi-line text
+            raise ConfigError(f"parameter 'prefix' must be '' or an absolute topic name such "
+                              f"as /replay (got {prefix!r}: {str(error).splitlines()[0]})"
+                              ) from error
+    return prefix
+
+
+def _selected(wanted: list[str], recorded: list[str]) -> set[str]:
+    """The recorded topics ``wanted`` names (all if empty); unknown names are an error."""
+    if not wanted:
+        return set(recorded)
+    names = {_absolute(w.strip()) for w in wanted}
+    missing = sorted(names - set(recorded))
+    if missing:
+        raise ConfigError(f"parameter 'topics': not in the bag: {', '.join(missing)} (the bag "
+                          f"has {', '.join(sorted(recorded)) or 'no topics'})")
+    return names
+
+
 class Replay(Node):
     """Plays the bag in a worker thread; shuts the context down when done."""
 
@@ -49,24 +93,38 @@ class Replay(Node):
         self._speed = settings.rate
         self._with_clock = settings.publish_clock
         self._min_subs = settings.wait_for_subscribers
+        prefix = _check_prefix(settings.prefix)
         try:
             self._bag = check_bag(bag)
             with open_bag(self._bag) as reader:
                 connections = list(reader.connections)
         except BagError as error:
             raise ConfigError(f"parameter 'bag': {error}") from error
-        self._pubs: dict[str, Any] = {}
+        selected = _selected(settings.topics, [c.topic for c in connections])
+        self._pubs: dict[str, Any] = {}  # recorded topic -> its publisher
         for connection in connections:
+            if connection.topic not in selected or connection.topic in self._pubs:
+                continue
             if self._with_clock and connection.topic == "/clock":
                 continue
+            name = replay_name(prefix, connection.topic)
+            try:
+                validate_full_topic_name(name)
+            except Exception as error:
+                raise ConfigError(f"parameter 'prefix': {name!r} is not a topic name "
+                                  f"({str(error).splitlines()[0]})") from error
             try:
                 cls = message_class(connection.msgtype)
             except ImportError as error:
                 self.get_logger().warning(f"not replaying {connection.topic}: {error}")
                 continue
             qos = publisher_qos(getattr(connection.ext, "offered_qos_profiles", []))
-            self._pubs[connection.topic] = self.create_publisher(cls, connection.topic,
-                                                                       qos)
+            self._pubs[connection.topic] = self.create_publisher(cls, name, qos)
+        where = (f"under {prefix} (e.g. {next(iter(self._pubs))} -> "
+                 f"{replay_name(prefix, next(iter(self._pubs)))})" if prefix and self._pubs
+                 else "on their original names (prefix '')")
+        self.get_logger().info(f"republishing {len(self._pubs)} topic(s) {where}"
+                               + ("; /clock from the bag's time" if self._with_clock else ""))
         self._clock_out = (self.create_publisher(Clock, "/clock", 10) if self._with_clock
                            else None)
         self.published = 0
@@ -94,7 +152,7 @@ class Replay(Node):
     def _wait_for_subscribers(self) -> None:
         deadline = time.monotonic() + WAIT_TIMEOUT
         while self._min_subs > 0 and not self._stop.is_set():
-            short = [t for t, p in self._pubs.items()
+            short = [p.topic_name for p in self._pubs.values()
                      if p.get_subscription_count() < self._min_subs]
             if not short:
                 return
