@@ -60,14 +60,18 @@ def replay_name(prefix: str, topic: str) -> str:
     return _absolute(topic) if not prefix else prefix + _absolute(topic)
 
 
+def _first_line(error: Exception) -> str:
+    """rclpy's name errors are a line, the name and a caret; the line ends with a colon."""
+    return str(error).splitlines()[0].rstrip(":")
+
+
 def _check_prefix(prefix: str) -> str:
     if prefix:
         try:
             validate_full_topic_name(prefix)
         except Exception as error:  # rclpy's InvalidTopicNameException, a multi-line text
             raise ConfigError(f"parameter 'prefix' must be '' or an absolute topic name such "
-                              f"as /replay (got {prefix!r}: {str(error).splitlines()[0]})"
-                              ) from error
+                              f"as /replay (got {prefix!r}: {_first_line(error)})") from error
     return prefix
 
 
@@ -112,7 +116,7 @@ class Replay(Node):
                 validate_full_topic_name(name)
             except Exception as error:
                 raise ConfigError(f"parameter 'prefix': {name!r} is not a topic name "
-                                  f"({str(error).splitlines()[0]})") from error
+                                  f"({_first_line(error)})") from error
             try:
                 cls = message_class(connection.msgtype)
             except ImportError as error:
