@@ -176,6 +176,6 @@ def test_recorder_and_replay_defaults():
     assert load_settings("recorder") == RecorderSettings(output="", flush_period=1.0, topics=[])
     replay = load_settings("replay", overrides={"bag": "runs/demo/bag"})
     assert replay == ReplaySettings(bag="runs/demo/bag", rate=1.0, publish_clock=False,
-                                    wait_for_subscribers=0)
+                                    wait_for_subscribers=0, prefix="/replay", topics=[])
     assert math.isclose(load_settings("recorder", overrides={"flush_period": 2}).flush_period,
                         2.0)
