@@ -82,3 +82,27 @@ def test_bench_reports_every_pair_and_ratio(tmp_path):
     assert rti["vs_ipopt"]["work_median_speedup"] > 0
     assert rti["solver_failures"] == 0
     assert (out / "bench.md").read_text().count("| nmpc |") == 2
+
+
+def test_experiment_plant_change_reports_the_recovery(tmp_path):
+    out = tmp_path / "change"
+    assert main(["experiment", "--method", "nmpc", "--steps", "400", "--plant-change",
+                 "10:0.6:0.4", "--out", str(out), "--no-progress"]) == 0
+    change = json.loads((out / "nmpc" / "metrics.json").read_text())["plant_change"]
+    assert change["tau_v"] == 0.6 and change["change_time_s"] == 10.0
+    assert 0.0 < change["before_m"] < 0.01
+    assert change["recovered_after_s"] >= change["window_s"]
+
+
+def test_sweep_writes_a_table_and_a_plot(tmp_path):
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--methods", "nmpc", "--noise", "0:0,0.01:0.01", "--seeds", "2",
+                 "--steps", "60", "--jobs", "1", "--out", str(out), "--no-progress"]) == 0
+    report = json.loads((out / "sweep.json").read_text())
+    assert len(report["runs"]) == 4 and len(report["table"]) == 2
+    quiet, noisy = report["table"]
+    assert (quiet["pose_std"], noisy["twist_std"]) == (0.0, 0.01)
+    assert quiet["std_error_m"] == 0.0  # no noise: every seed runs the same loop
+    assert noisy["std_error_m"] > 0.0 and noisy["vs_nmpc"] == 1.0
+    assert (out / "sweep.png").stat().st_size > 10_000
+    assert "| nmpc | 0.01 | 0.01 |" in (out / "sweep.md").read_text()

@@ -21,8 +21,8 @@ from ..core.config import (
     load_sim_settings,
     path_options,
 )
-from ..core.experiment import run_closed_loop
-from ..core.metrics import summarize
+from ..core.experiment import PlantChange, run_closed_loop
+from ..core.metrics import recovery, summarize
 from ..core.reference import TimedPath, reference_from_path
 from ..core.trace import Trace
 from ..report import comparison, plots
@@ -60,8 +60,23 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="seed of the excitation and the noise")
     parser.add_argument("--out", type=Path, default=Path("runs/experiment"),
                         help="output directory")
+    parser.add_argument("--plant-change", type=_plant_change, metavar="T:TAU_V:TAU_OMEGA",
+                        help="at tracking time T (s) the plant's lags become TAU_V, TAU_OMEGA "
+                        "(s), unknown to the controller (e.g. 60:0.6:0.4, a payload); "
+                        "metrics.json then reports the recovery")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
+
+
+def _plant_change(text: str) -> PlantChange:
+    """``T:TAU_V:TAU_OMEGA`` (s, s, s), every number > 0."""
+    try:
+        values = [float(v) for v in text.split(":")]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not all(v > 0.0 and np.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r} is not T:TAU_V:TAU_OMEGA (three numbers > 0)")
+    return PlantChange(*values)
 
 
 def _numbers(line: str) -> bool:
@@ -155,8 +170,13 @@ def run(args: argparse.Namespace) -> int:
     for method in methods:
         with tqdm(total=args.steps, desc=method, unit="step", disable=args.no_progress,
                   leave=False) as bar:
-            trace = run_closed_loop(settings[method], plant, args.steps, reference, bar.update)
+            trace = run_closed_loop(settings[method], plant, args.steps, reference, bar.update,
+                                    args.plant_change)
         metrics = summarize(trace)
+        if args.plant_change is not None:
+            metrics["plant_change"] = {**recovery(trace, args.plant_change.time),
+                                       "tau_v": args.plant_change.tau_v,
+                                       "tau_omega": args.plant_change.tau_omega}
         metrics["solver"] = settings[method].solver
         results[method], traces[method] = metrics, trace
         _save_run(args.out / method, method, trace, metrics, settings[method])
@@ -167,6 +187,12 @@ def run(args: argparse.Namespace) -> int:
               f"{metrics['solver_failures']}/{metrics['steps']}, mean |du| "
               f"{metrics['mean_abs_du']:.4f}, solve median {metrics['solve_ms']['median']:.2f} "
               f"ms p99 {metrics['solve_ms']['p99']:.2f} ms")
+        if "plant_change" in metrics:
+            change = metrics["plant_change"]
+            print(f"{method:8s} plant change at {change['change_time_s']:g} s: error "
+                  f"{change['before_m']:.4f} m before, worst {change['window_s']:g} s mean "
+                  f"{change['peak_m']:.4f} m after, back within {change['ratio']:g}x after "
+                  f"{change['recovered_after_s']:.1f} s")
     if len(methods) > 1:
         comparison.write(args.out, results)
         tracked = {m: trace.tracking() for m, trace in traces.items()}

@@ -9,6 +9,7 @@ on a lock-stepped clock: each tick's odometry is stamped with the tick's time.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -21,9 +22,24 @@ from .supervisor import OdomSample, Supervisor
 from .trace import Phase, TickRecord, Trace
 
 
+@dataclass(frozen=True)
+class PlantChange:
+    """The plant's velocity lags change mid-run (a payload), unknown to the controller.
+
+    Attributes:
+        time: tracking time at which it happens (s).
+        tau_v, tau_omega: the new lags (s).
+    """
+
+    time: float
+    tau_v: float
+    tau_omega: float
+
+
 def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, steps: int,
                     reference: TimedPath | None = None,
-                    progress: Callable[[int], None] | None = None) -> Trace:
+                    progress: Callable[[int], None] | None = None,
+                    plant_change: PlantChange | None = None) -> Trace:
     """Collect T samples with the multi-sine, then track for ``steps`` steps.
 
     Args:
@@ -32,6 +48,7 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
         steps: number of tracking steps (the paper's Num = 5000), resync steps included.
         reference: optional reference path (default: the settings' built-in one).
         progress: called with 1 after every tracking step (e.g. a tqdm bar's ``update``).
+        plant_change: a change of the plant's lags during tracking.
 
     Returns:
         The run's trace: every tick's record, with the true plant state as ``truth``.
@@ -54,6 +71,9 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
             tracked += 1
             if progress is not None:
                 progress(1)
+            if plant_change is not None and tracked == round(plant_change.time
+                                                             / settings.sample_time):
+                plant.set_lags(plant_change.tau_v, plant_change.tau_omega)
         plant.step(output.command)
     pe_order = supervisor.core.pe_order
     excitation = (excitation_report(np.array(collection), pe_order)

@@ -128,3 +128,31 @@ def verdict(summary: dict[str, Any], baseline_error: float | None = None) -> tup
         reasons.append(f"{gaps} of {ticks} ticks ({100 * gaps / ticks:.1f} %) stopped, "
                        "resyncing or off the tick grid")
     return ("WARN" if reasons else "OK"), reasons
+
+
+def recovery(trace: Trace, change_time: float, window: float = 5.0,
+             ratio: float = 2.0) -> dict[str, float]:
+    """How a run recovers from a change at tracking time ``change_time`` (s).
+
+    Returns the mean error over the ``window`` seconds before the change (``before_m``), the
+    worst ``window``-second mean after it (``peak_m``), and ``recovered_after_s``: the time
+    from the change until the trailing ``window``-second mean error is back within ``ratio``
+    times ``before_m`` and stays there (NaN if it never is).
+    """
+    tracked = trace.tracking()
+    time, errors = tracked.time, tracked.errors
+    step = float(np.median(np.diff(time))) if len(time) > 1 else 1.0
+    width = max(1, round(window / step))
+    trailing = np.convolve(errors, np.ones(width) / width, mode="full")[: len(errors)]
+    before = errors[(time >= change_time - window) & (time < change_time)]
+    before_m = float(np.mean(before)) if before.size else float("nan")
+    after = time >= change_time + window
+    peak = float(np.max(trailing[after])) if after.any() else float("nan")
+    good = trailing <= ratio * before_m
+    recovered = float("nan")
+    for i in np.flatnonzero(after):
+        if good[i:].all():
+            recovered = float(time[i] - change_time)
+            break
+    return {"change_time_s": change_time, "before_m": before_m, "peak_m": peak,
+            "recovered_after_s": recovered, "window_s": window, "ratio": ratio}

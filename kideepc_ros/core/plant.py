@@ -13,6 +13,7 @@ same robot. Two ways to move it:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -39,6 +40,15 @@ class SimulatedUGV:
         self._rng = np.random.default_rng(settings.noise_seed)
         self._noise_std = np.concatenate([settings.pose_noise_std, settings.twist_noise_std])
         self.steps = 0
+
+    def set_lags(self, tau_v: float, tau_omega: float) -> None:
+        """Change the velocity lags (s) from now on: the robot's dynamics change, e.g. it
+        picked up a payload. The controller is not told."""
+        if not (tau_v > 0.0 and tau_omega > 0.0):
+            raise ValueError(f"lags must be > 0 s (got {tau_v}, {tau_omega})")
+        self.settings = dataclasses.replace(self.settings, tau_v=tau_v, tau_omega=tau_omega)
+        self.model = UnicycleModel(VelocityLagDynamics(self.settings.sample_time, tau_v,
+                                                       tau_omega))
 
     def clip(self, u: np.ndarray) -> np.ndarray:
         """The command the actuators apply: non-finite -> 0, then clipped to the bounds."""

@@ -1,0 +1,184 @@
+"""``kideepc sweep``: methods x odometry-noise levels x seeds, offline, in parallel processes.
+
+Each run is ``kideepc experiment``'s closed loop (the same supervisor, controller and plant)
+with the plant's odometry noise set to the level's standard deviations and the seed as the
+noise seed (the excitation stays the configured one, so every run collects the same input).
+The error is measured on the true position. Writes ``DIR/sweep.json`` (every run),
+``DIR/sweep.md`` (per method and level: mean error over the seeds, its spread, the worst seed,
+failures) and ``DIR/sweep.png`` (mean error against noise, the NMPC under the same noise drawn
+as the bound no data-driven method can beat).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from ..core.config import ConfigError, ControllerSettings, choices
+from .common import HelpFormatter, plain, positive_int, write_json
+
+DEFAULT_LEVELS = "0:0,0.002:0.005,0.01:0.01"
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``sweep``."""
+    parser = subparsers.add_parser(
+        "sweep", help="methods x noise levels x seeds offline, in parallel, with a table "
+        "and a plot", description=plain(__doc__), formatter_class=HelpFormatter)
+    parser.add_argument("--methods", default="kideepc,nmpc",
+                        help="comma-separated methods (" + ", ".join(
+                            choices(ControllerSettings, "method")) + ")")
+    parser.add_argument("--noise", default=DEFAULT_LEVELS, metavar="POSE:TWIST,...",
+                        help="noise levels: pose std (m, m and rad alike) and twist std "
+                        "(m/s, rad/s alike) of the odometry")
+    parser.add_argument("--seeds", type=positive_int, default=5, help="noise seeds per level")
+    parser.add_argument("--steps", type=positive_int, default=5000, help="tracking steps a run")
+    parser.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1,
+                        help="parallel processes")
+    parser.add_argument("--config", type=Path, help="controller params YAML")
+    parser.add_argument("--sim-config", type=Path, help="ugv_sim params YAML")
+    parser.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output directory")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def parse_levels(text: str) -> list[tuple[float, float]]:
+    """``"0:0,0.01:0.01"`` -> [(pose std, twist std), ...]."""
+    levels = []
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        try:
+            pose, twist = (float(value) for value in item.split(":"))
+        except ValueError as error:
+            raise ConfigError(f"--noise: {item!r} is not POSE:TWIST (two numbers)") from error
+        if not (pose >= 0.0 and twist >= 0.0 and np.isfinite(pose + twist)):
+            raise ConfigError(f"--noise: {item!r}: standard deviations must be >= 0")
+        levels.append((pose, twist))
+    if not levels:
+        raise ConfigError("--noise: no levels given")
+    return levels
+
+
+def one_run(job: dict[str, Any]) -> dict[str, Any]:
+    """One closed loop (runs in a worker process): its summary and the job's keys."""
+    from ..core.config import load_controller_settings, load_sim_settings
+    from ..core.experiment import run_closed_loop
+    from ..core.metrics import summarize
+
+    settings = load_controller_settings(job["config"], {"method": job["method"]})
+    pose, twist = job["level"]
+    plant = load_sim_settings(job["sim_config"], {
+        "pose_noise_std": [pose, pose, pose], "twist_noise_std": [twist, twist],
+        "noise_seed": job["seed"]})
+    summary = summarize(run_closed_loop(settings, plant, job["steps"]))
+    keep = ("mean_error_m", "max_error_m", "solver_failures", "mean_abs_du", "solve_ms",
+            "work_ms")
+    return {"method": job["method"], "pose_std": pose, "twist_std": twist,
+            "seed": job["seed"], **{key: summary[key] for key in keep}}
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the sweep; 0 when every run finished."""
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = sorted(set(methods) - set(choices(ControllerSettings, "method")))
+    if unknown or not methods:
+        raise ConfigError(f"--methods: unknown {', '.join(unknown) or '(none given)'}")
+    levels = parse_levels(args.noise)
+    jobs = [{"method": m, "level": level, "seed": seed, "steps": args.steps,
+             "config": args.config, "sim_config": args.sim_config}
+            for m in methods for level in levels for seed in range(args.seeds)]
+    one_run(dict(jobs[0], steps=1))  # a bad configuration fails here, once, not per worker
+    rows = []
+    with ProcessPoolExecutor(args.jobs, mp_context=get_context("spawn")) as pool, \
+            tqdm(total=len(jobs), unit="run", disable=args.no_progress) as bar:
+        for future in as_completed([pool.submit(one_run, job) for job in jobs]):
+            rows.append(future.result())
+            bar.update(1)
+    rows.sort(key=lambda r: (methods.index(r["method"]), r["pose_std"], r["twist_std"],
+                             r["seed"]))
+    table = aggregate(rows)
+    report = {"steps": args.steps, "seeds": args.seeds, "levels": levels, "runs": rows,
+              "table": table}
+    write_json(args.out / "sweep.json", report)
+    text = markdown(table, args.steps, args.seeds)
+    (args.out / "sweep.md").write_text(text)
+    plot(args.out / "sweep.png", table)
+    print(text)
+    print(f"written: {args.out / 'sweep.json'}, {args.out / 'sweep.md'}, "
+          f"{args.out / 'sweep.png'}")
+    return 0
+
+
+def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per method and noise level: mean, std and max of the seeds' mean errors, failures."""
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault((row["method"], row["pose_std"], row["twist_std"]), []).append(row)
+    table = []
+    for (method, pose, twist), runs in groups.items():
+        errors = np.array([r["mean_error_m"] for r in runs], dtype=float)
+        table.append({"method": method, "pose_std": pose, "twist_std": twist,
+                      "runs": len(runs), "mean_error_m": float(np.mean(errors)),
+                      "std_error_m": float(np.std(errors)),
+                      "worst_seed_error_m": float(np.max(errors)),
+                      "solver_failures": int(sum(r["solver_failures"] for r in runs)),
+                      "mean_abs_du": float(np.mean([r["mean_abs_du"] for r in runs]))})
+    bound = {(t["pose_std"], t["twist_std"]): t["mean_error_m"] for t in table
+             if t["method"] == "nmpc"}
+    for entry in table:
+        reference = bound.get((entry["pose_std"], entry["twist_std"]))
+        entry["vs_nmpc"] = (entry["mean_error_m"] / reference if reference else None)
+    return table
+
+
+def markdown(table: list[dict[str, Any]], steps: int, seeds: int) -> str:
+    """The sweep as a markdown table."""
+    lines = [f"{steps} tracking steps a run, {seeds} noise seeds a level; error on the true "
+             "position; 'vs NMPC' = mean error / the NMPC's (true model) under the same noise.",
+             "", "| method | pose std [m, rad] | twist std [m/s, rad/s] | mean error [m] | "
+             "spread (std) [m] | worst seed [m] | failures | mean abs Δu | vs NMPC |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for t in table:
+        ratio = f"{t['vs_nmpc']:.2f}x" if t["vs_nmpc"] else "–"
+        lines.append(f"| {t['method']} | {t['pose_std']:g} | {t['twist_std']:g} | "
+                     f"{t['mean_error_m']:.4f} | {t['std_error_m']:.4f} | "
+                     f"{t['worst_seed_error_m']:.4f} | {t['solver_failures']} | "
+                     f"{t['mean_abs_du']:.4f} | {ratio} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(path: Path, table: list[dict[str, Any]]) -> Path:
+    """Mean error (log) against the noise level, one line per method, NMPC as the bound."""
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(7.0, 4.5), layout="constrained")
+    ax = figure.subplots()
+    levels = sorted({(t["pose_std"], t["twist_std"]) for t in table})
+    x = np.arange(len(levels))
+    for method in dict.fromkeys(t["method"] for t in table):
+        rows = {(t["pose_std"], t["twist_std"]): t for t in table if t["method"] == method}
+        mean = np.array([rows[level]["mean_error_m"] if level in rows else np.nan
+                         for level in levels])
+        worst = np.array([rows[level]["worst_seed_error_m"] if level in rows else np.nan
+                          for level in levels])
+        style = {"nmpc": dict(color="0.3", linestyle="--", marker="s",
+                              label="NMPC (true model): the bound")}.get(
+            method, dict(marker="o", label=method))
+        line, = ax.plot(x, np.maximum(mean, 1e-4), **style)
+        ax.plot(x, np.maximum(worst, 1e-4), linestyle=":", color=line.get_color(),
+                linewidth=1.0, label=f"{method}: worst seed")
+    ax.set_yscale("log")
+    ax.set_xticks(x, [f"pose {p:g}\ntwist {t:g}" for p, t in levels])
+    ax.set(xlabel="odometry noise std (pose m & rad / twist m/s & rad/s)",
+           ylabel="mean Euclidean error [m]", title="Tracking error against odometry noise")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    return path

@@ -1,0 +1,48 @@
+"""Closed loop on the wall clock, as a robot runs: ugv_sim + controller with their defaults.
+
+The timing is whatever this machine gives (other tests may run beside it), so the bound is
+loose against the lock-stepped figure (3 mm): what it catches is the wall-clock loop losing
+the figure-eight (it tracked at 0.3-0.5 m before the plant integrated real time and the data
+window kept off-grid samples out).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from geometry_msgs.msg import Twist
+from ros_fixtures import RosSession, ros, tracking_summary  # noqa: F401
+
+from kideepc_ros.core.config import load_controller_settings
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+SETTINGS = load_controller_settings()
+TRACKING_TICKS = 400
+"""20 s of tracking after the 7.5 s collection."""
+MEAN_ERROR_BOUND = 0.02
+"""m: about 6x the lock-stepped figure; the wall-clock loop measured 0.004-0.006 m."""
+
+
+def test_wall_clock_closed_loop_tracks(ros: RosSession) -> None:  # noqa: F811
+    records = ros.collect_records()
+    commands = ros.collect(Twist, "cmd_vel")
+    ros.start("controller")
+    ros.wait_subscriptions_matched(alive=("controller",))
+    ros.start("ugv_sim")
+    both = ("ugv_sim", "controller")
+    assert ros.spin_until(
+        lambda: bool(records) and records[-1][1].tracking_step >= TRACKING_TICKS, 120.0, both), (
+        f"{len(records)} ticks\n{ros.logs()}")
+    assert ros.stop("controller") == 0
+    assert ros.stop("ugv_sim") == 0
+    ticks = [record for _, record in records]
+    summary = tracking_summary(ticks, "kideepc", TRACKING_TICKS)
+    assert summary["steps"] >= 0.95 * TRACKING_TICKS, summary
+    assert summary["solver_failures"] == 0, summary
+    assert summary["mean_error_m"] < MEAN_ERROR_BOUND, summary
+    for msg in commands:
+        assert math.isfinite(msg.linear.x) and math.isfinite(msg.angular.z)
+        assert abs(msg.linear.x) <= 1.0 and abs(msg.angular.z) <= 1.0
+    assert commands[-1].linear.x == commands[-1].angular.z == 0.0  # zero on shutdown
