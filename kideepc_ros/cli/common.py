@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import re
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -56,6 +57,12 @@ non_negative_int = _number(int, 0, strict=False)
 """An integer >= 0."""
 positive_float = _number(float, 0.0, strict=True)
 """A finite number > 0."""
+
+
+def no_progress(args: argparse.Namespace) -> bool:
+    """No progress bar when asked (--no-progress) or when stderr is not a terminal, so that a
+    redirected log holds no carriage-return frames."""
+    return bool(getattr(args, "no_progress", False)) or not sys.stderr.isatty()
 
 
 def write_json(path: Path, value: Any) -> Path:

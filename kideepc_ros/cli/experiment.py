@@ -20,13 +20,22 @@ from ..core.config import (
     load_controller_settings,
     load_sim_settings,
     path_options,
+    read_params_file,
 )
 from ..core.experiment import PlantChange, run_closed_loop
 from ..core.metrics import recovery, summarize
 from ..core.reference import TimedPath, reference_from_path
 from ..core.trace import Trace
 from ..report import comparison, plots
-from .common import HelpFormatter, non_negative_int, plain, positive_float, positive_int, write_json
+from .common import (
+    HelpFormatter,
+    no_progress,
+    non_negative_int,
+    plain,
+    positive_float,
+    positive_int,
+    write_json,
+)
 
 METHODS = choices(ControllerSettings, "method")
 
@@ -36,8 +45,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "experiment", help="closed-loop simulation offline (no ROS), like the paper's Sec. III",
         description=plain(__doc__), formatter_class=HelpFormatter)
-    parser.add_argument("--method", choices=(*METHODS, "all"), default="all",
-                        help="method to run, or all three")
+    parser.add_argument("--method", choices=(*METHODS, "all"),
+                        help="method to run, or all three (default: the --config file's "
+                        "'method' if it sets one, else all)")
     parser.add_argument("--steps", type=positive_int, default=5000,
                         help="tracking steps (paper: 5000)")
     parser.add_argument("--solver", choices=choices(ControllerSettings, "solver"),
@@ -66,6 +76,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "metrics.json then reports the recovery")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
+
+
+def _config_method(path: Path | None) -> str | None:
+    """The 'method' a controller params file sets, if any."""
+    return read_params_file(path, "controller").get("method") if path else None
 
 
 def _plant_change(text: str) -> PlantChange:
@@ -146,7 +161,8 @@ def _save_run(directory: Path, method: str, trace: Trace, metrics: dict,
 
 def run(args: argparse.Namespace) -> int:
     """Run the experiment; exit status 0 (a ConfigError: 2, mapped by :func:`cli.main`)."""
-    methods = METHODS if args.method == "all" else (args.method,)
+    method = args.method or _config_method(args.config) or "all"
+    methods = METHODS if method == "all" else (method,)
     overrides: dict = {}
     if args.solver:
         overrides["solver"] = args.solver
@@ -168,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
     results: dict[str, dict] = {}
     traces: dict[str, Trace] = {}
     for method in methods:
-        with tqdm(total=args.steps, desc=method, unit="step", disable=args.no_progress,
+        with tqdm(total=args.steps, desc=method, unit="step", disable=no_progress(args),
                   leave=False) as bar:
             trace = run_closed_loop(settings[method], plant, args.steps, reference, bar.update,
                                     args.plant_change)

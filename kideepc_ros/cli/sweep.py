@@ -22,7 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..core.config import ConfigError, ControllerSettings, choices
-from .common import HelpFormatter, plain, positive_int, write_json
+from .common import HelpFormatter, no_progress, plain, positive_int, write_json
 
 DEFAULT_LEVELS = "0:0,0.002:0.005,0.01:0.01"
 
@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     one_run(dict(jobs[0], steps=1))  # a bad configuration fails here, once, not per worker
     rows = []
     with ProcessPoolExecutor(args.jobs, mp_context=get_context("spawn")) as pool, \
-            tqdm(total=len(jobs), unit="run", disable=args.no_progress) as bar:
+            tqdm(total=len(jobs), unit="run", disable=no_progress(args)) as bar:
         for future in as_completed([pool.submit(one_run, job) for job in jobs]):
             rows.append(future.result())
             bar.update(1)
