@@ -27,6 +27,7 @@ from ..core.metrics import recovery, summarize
 from ..core.reference import TimedPath, reference_from_path
 from ..core.trace import Trace
 from ..report import comparison, plots
+from ..report.environment import machine_info
 from .common import (
     HelpFormatter,
     no_progress,
@@ -183,12 +184,14 @@ def run(args: argparse.Namespace) -> int:
         reference = _read_waypoints(Path(args.reference), settings[methods[0]])
     results: dict[str, dict] = {}
     traces: dict[str, Trace] = {}
+    environment = machine_info()
     for method in methods:
         with tqdm(total=args.steps, desc=method, unit="step", disable=no_progress(args),
                   leave=False) as bar:
             trace = run_closed_loop(settings[method], plant, args.steps, reference, bar.update,
                                     args.plant_change)
         metrics = summarize(trace)
+        metrics["environment"] = environment
         if args.plant_change is not None:
             metrics["plant_change"] = {**recovery(trace, args.plant_change.time),
                                        "tau_v": args.plant_change.tau_v,
