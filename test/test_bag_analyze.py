@@ -86,7 +86,7 @@ def test_two_bags_give_the_papers_table_side_by_side(tmp_path: Path) -> None:
     header = markdown.splitlines()[0]
     assert all(name in header for name in table)
     mean_row = next(line for line in markdown.splitlines() if line.startswith("| mean error"))
-    assert f"{table['kideepc/bag']['mean_error_m']:.3f}" in mean_row and "0.435" in mean_row
+    assert f"{table['kideepc/bag']['mean_error_m']:.4f}" in mean_row and "0.435" in mean_row
     _assert_png(out / "fig1_tracking.png")
     _assert_png(out / "fig2_inputs.png")
 

@@ -18,9 +18,9 @@ PAPER = {
 
 ROWS = (
     ("tracking steps", ("steps",), "{}"),
-    ("mean error [m]", ("mean_error_m",), "{:.3f}"),
-    ("RMS error [m]", ("rms_error_m",), "{:.3f}"),
-    ("max error [m]", ("max_error_m",), "{:.3f}"),
+    ("mean error [m]", ("mean_error_m",), "{:.4f}"),
+    ("RMS error [m]", ("rms_error_m",), "{:.4f}"),
+    ("max error [m]", ("max_error_m",), "{:.4f}"),
     ("solver failures", ("solver_failures",), "{}"),
     ("mean abs Δu", ("mean_abs_du",), "{:.4f}"),
     ("solve time [ms]", ("solve_ms",), "timing"),
