@@ -92,3 +92,7 @@ controller:
     grid_tolerance: 0.03
     # wall: 20 Hz wall timer; sim: ROS time from /clock (set use_sim_time too). [string] unit: -; one of wall|sim
     clock_mode: wall
+    # configure and activate at start-up (false: wait in 'unconfigured' for a lifecycle manager, as nav2's nodes do). [bool] unit: -
+    autostart: true
+    # publish cmd_vel as geometry_msgs/TwistStamped (nav2's and ros2_control's diff drive default on Jazzy) instead of Twist. [bool] unit: -
+    stamped_commands: false

@@ -32,3 +32,7 @@ ugv_sim:
     step_timeout: 1.0
     # odom (and, sim clock, /clock) subscribers to wait for before the first step, 10 s at most (kideepc demo asks for 2 when it records: the controller and the recorder). [integer] unit: -; >= 1, <= 100
     subscribers: 1
+    # configure and activate at start-up (false: wait in 'unconfigured' for a lifecycle manager). [bool] unit: -
+    autostart: true
+    # expect cmd_vel as geometry_msgs/TwistStamped (nav2's and ros2_control's diff drive default on Jazzy) instead of Twist. [bool] unit: -
+    stamped_commands: false

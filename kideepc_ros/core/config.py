@@ -151,6 +151,12 @@ class ControllerSettings:
                                   low=0.0, high=1.0, low_open=True, node_only=True)
     clock_mode: str = _spec("wall", "-", "wall: 20 Hz wall timer; sim: ROS time from /clock "
                             "(set use_sim_time too)", choices=("wall", "sim"), node_only=True)
+    autostart: bool = _spec(True, "-", "configure and activate at start-up (false: wait in "
+                            "'unconfigured' for a lifecycle manager, as nav2's nodes do)",
+                            node_only=True)
+    stamped_commands: bool = _spec(False, "-", "publish cmd_vel as geometry_msgs/TwistStamped "
+                                   "(nav2's and ros2_control's diff drive default on Jazzy) "
+                                   "instead of Twist", node_only=True)
 
     @property
     def window(self) -> int:
@@ -192,6 +198,11 @@ class SimSettings:
                              "before the first step, 10 s at most (kideepc demo asks for 2 "
                              "when it records: the controller and the recorder)", low=1,
                              high=100)
+    autostart: bool = _spec(True, "-", "configure and activate at start-up (false: wait in "
+                            "'unconfigured' for a lifecycle manager)")
+    stamped_commands: bool = _spec(False, "-", "expect cmd_vel as geometry_msgs/TwistStamped "
+                                   "(nav2's and ros2_control's diff drive default on Jazzy) "
+                                   "instead of Twist")
 
 
 @dataclass

@@ -29,6 +29,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy._rclpy_pybind11 import RCLError  # what rclpy.init raises on bad --ros-args
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -197,13 +198,50 @@ def check_params_files(args: list[str], node_name: str) -> None:
                               f"(sections: {', '.join(map(str, sections)) or 'none'})")
 
 
+def lifecycle_state(node: LifecycleNode) -> str:
+    """The label of a lifecycle node's current state (``unconfigured``, ``inactive``,
+    ``active``, ``finalized``, ...)."""
+    # rclpy keeps it only in the state machine; there is no public accessor.
+    return node._state_machine.current_state[1]
+
+
+def autostart(node: LifecycleNode) -> None:
+    """Configure and activate ``node`` now (its ``autostart`` parameter), as a lifecycle
+    manager would.
+
+    Raises:
+        ConfigError: configure failed on a configuration error (the node's
+            ``configure_error``), so :func:`run_node` exits 2 with its message.
+        RuntimeError: a transition failed otherwise.
+    """
+    if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+        error = getattr(node, "configure_error", None)
+        if isinstance(error, ConfigError):
+            raise error
+        raise RuntimeError(f"{node.get_name()}: configure failed: {error}") from error
+    if node.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+        raise RuntimeError(f"{node.get_name()}: activate failed")
+
+
+def _shut_down(node: Node) -> None:
+    """A lifecycle node goes through its shutdown transition (unless already finalized); a
+    plain node's ``on_shutdown()`` runs if it has one."""
+    if isinstance(node, LifecycleNode):
+        if lifecycle_state(node) != "finalized":
+            node.trigger_shutdown()
+    elif hasattr(node, "on_shutdown"):
+        node.on_shutdown()
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Create the node, spin until SIGINT/SIGTERM (or a context shutdown), shut down cleanly;
     return the exit code.
 
-    The node may define ``on_shutdown()`` (e.g. publish a zero command, close a bag); it runs
-    before the node is destroyed. A :class:`ConfigError` while constructing ends with
-    status 2 and the message on stderr, never a traceback.
+    A plain node may define ``on_shutdown()`` (e.g. publish a zero command, close a bag); it
+    runs before the node is destroyed. A lifecycle node is shut down through its lifecycle
+    (its ``on_shutdown(state)`` callback); one that a lifecycle manager shut down (state
+    ``finalized``) ends the spin with status 0. A :class:`ConfigError` while constructing ends
+    with status 2 and the message on stderr, never a traceback.
     """
     stop: list[str] = []
 
@@ -227,8 +265,11 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         # else wakes the executor (e.g. a timer on a stopped /clock).
         executor = rclpy.get_global_executor()
         executor.add_node(node)
+        managed = isinstance(node, LifecycleNode)
         while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
+            if managed and lifecycle_state(node) == "finalized":
+                break
     except KeyboardInterrupt:
         pass
     except ConfigError as error:
@@ -237,8 +278,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             try:
-                if hasattr(node, "on_shutdown"):
-                    node.on_shutdown()
+                _shut_down(node)
             finally:
                 node.destroy_node()
         rclpy.try_shutdown()

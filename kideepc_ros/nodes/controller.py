@@ -1,19 +1,26 @@
 """Node ``controller``: the supervised receding-horizon controller of :mod:`kideepc_ros.core`.
 
 A thin adapter: the method, its buffers, the odometry rules, counters and health live in
-:class:`~kideepc_ros.core.supervisor.Supervisor` (built once at start-up); when the node ticks
-is decided by a tick source (:mod:`.ticks`). The node declares the parameters, converts
-messages to numbers and back, and publishes.
+:class:`~kideepc_ros.core.supervisor.Supervisor`; when the node ticks is decided by a tick
+source (:mod:`.ticks`). The node declares the parameters, converts messages to numbers and
+back, and publishes.
+
+A managed (lifecycle) node, as nav2's controllers: parameters are declared at construction;
+``configure`` builds the supervisor (the problem and its solver: the expensive part) and the
+publishers and subscriptions; ``activate`` starts a tick source (ticks run only while active)
+and marks a gap, so a re-activated controller rebuilds its initial window (``resync``) before
+it tracks again; ``deactivate`` stops the ticks and commands zero; ``cleanup`` releases what
+configure built; ``shutdown`` commands zero. With ``autostart`` (default) the node configures
+and activates itself at start-up, so a bare ``ros2 run`` just runs.
 
 Topics:
     ``odom`` (in, ``nav_msgs/Odometry``), ``~/reference`` (in, ``nav_msgs/Path``: replaces the
     built-in reference; the poses' header stamps give the timing), ``cmd_vel`` (out,
-    ``geometry_msgs/Twist``), ``~/predicted_path`` and ``~/reference_path`` (out,
-    ``nav_msgs/Path``, poses k = 0..N, only built while subscribed), ``/diagnostics`` (out, one
-    :data:`~kideepc_ros.core.trace.STATUS_NAME` status a tick holding a
+    ``geometry_msgs/Twist``, or ``TwistStamped`` with ``stamped_commands``),
+    ``~/predicted_path`` and ``~/reference_path`` (out, ``nav_msgs/Path``, poses k = 0..N, only
+    built while subscribed), ``/diagnostics`` (out, global, one status a tick named
+    :func:`.messages.status_name` of the node's fully qualified name, holding a
     :class:`~kideepc_ros.core.trace.TickRecord`).
-
-Zero Twist on shutdown.
 """
 
 from __future__ import annotations
@@ -24,23 +31,23 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.duration import Duration
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 
 from ..core.config import ControllerSettings
 from ..core.controller import StepResult
 from ..core.supervisor import OdomSample, Supervisor
-from ..core.trace import STATUS_NAME
 from . import messages
-from .common import declare_settings, keep_use_sim_time, run_node
+from .common import autostart, declare_settings, keep_use_sim_time, run_node
 from .path_cdr import PathPublisher
-from .ticks import tick_source
+from .ticks import LockstepTicks, WallTicks, tick_source
+
+SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
-class ControllerNode(Node):
+class ControllerNode(LifecycleNode):
     """KiDeePC / DeePC / NMPC controller node; see the module docstring."""
 
     NAME = "controller"
@@ -55,22 +62,109 @@ class ControllerNode(Node):
             self.get_logger().info("clock_mode sim: switching use_sim_time on")
             self.set_parameters([Parameter("use_sim_time", value=True)])
         keep_use_sim_time(self)
-        self.supervisor = Supervisor(s)
+        self._step_ns = round(s.sample_time * 1e9)
+        self._status_name = messages.status_name(self.get_fully_qualified_name())
+        self._stamped = s.stamped_commands
+        self.supervisor: Supervisor | None = None
+        self.ticks: WallTicks | LockstepTicks | None = None
+        self._endpoints: list = []
+        self._odom_frame = messages.ODOM_FRAME
+        self._latest_odom_ns: int | None = None
+        if s.autostart:
+            autostart(self)
+
+    # ---------------------------------------------------------------------- lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Build the supervisor (problem and solver), then the publishers and subscriptions."""
+        s = self.settings
+        try:
+            self.supervisor = Supervisor(s)
+        except Exception as error:  # noqa: BLE001 - rclpy would swallow it without a word
+            self.configure_error = error
+            self.get_logger().error(f"configure failed: {error}")
+            return FAILURE
         self.get_logger().info(f"{s.method} ({s.solver}) built in "
                                f"{1e3 * self.supervisor.core.build_time:.0f} ms")
-        self._step_ns = round(s.sample_time * 1e9)
         # Endpoints only now that the solver exists: a sim clock starts stepping when it
         # sees them, so the first step is served at once.
-        self.cmd_pub = self.create_publisher(Twist, "cmd_vel", 10)
+        self.cmd_pub = self.create_publisher(messages.command_type(self._stamped), "cmd_vel", 10)
         self.predicted_pub = self.create_publisher(Path, "~/predicted_path", 10)
         self.reference_pub = self.create_publisher(Path, "~/reference_path", 10)
         self._predicted_paths = PathPublisher(self.predicted_pub)
         self._reference_paths = PathPublisher(self.reference_pub)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 100)
-        self.create_subscription(Odometry, "odom", self._on_odom, 10)
-        self.create_subscription(Path, "~/reference", self._on_reference, 10)
-        self._odom_frame = messages.ODOM_FRAME
-        self.ticks = tick_source(self, s, self._tick, self.supervisor.mark_gap)
+        self._endpoints = [self.cmd_pub, self.predicted_pub, self.reference_pub,
+                           self.diagnostics_pub,
+                           self.create_subscription(Odometry, "odom", self._on_odom, 10),
+                           self.create_subscription(Path, "~/reference", self._on_reference, 10)]
+        return SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start ticking; the samples before now do not join the next ones (resync)."""
+        self.supervisor.mark_gap()
+        self.ticks = tick_source(self, self.settings, self._tick, self.supervisor.mark_gap)
+        if self.lockstep and self._latest_odom_ns is not None:
+            # A lock-stepped sim waits for the command of the step it published last: serve
+            # that step now rather than after its step_timeout.
+            self.ticks.on_odometry(self._latest_odom_ns)
+        self.get_logger().info("active: ticking")
+        return SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop ticking and command zero."""
+        self._stop_ticks()
+        self._command_zero()
+        self.get_logger().info("inactive: ticks stopped, zero command sent")
+        return SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release what configure built: endpoints and the supervisor (its solver)."""
+        self._release()
+        return SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Command zero (from any state with a publisher), log the counters, release."""
+        self._stop_ticks()
+        if self.supervisor is not None:
+            self._command_zero()
+            sup = self.supervisor
+            self.get_logger().info(
+                f"zero command sent; {sup.ticks} ticks, {sup.core.failures} solver failures, "
+                f"{sup.deadline_misses} deadline misses, {sup.stamp_mismatches} stamp "
+                f"mismatches, {sup.stale_odom} stopped ticks")
+        self._release()
+        return SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition raised: stop, command zero if possible, back to unconfigured."""
+        self.get_logger().error(f"error in transition from '{state.label}': releasing")
+        self._stop_ticks()
+        if self.supervisor is not None:
+            self._command_zero()
+        self._release()
+        return SUCCESS
+
+    def _stop_ticks(self) -> None:
+        if self.ticks is not None:
+            self.ticks.close()
+            self.ticks = None
+
+    def _command_zero(self) -> None:
+        self.cmd_pub.publish(self._command(np.zeros(2), self.get_clock().now().nanoseconds))
+        self.cmd_pub.wait_for_all_acked(Duration(seconds=0.5))
+
+    def _release(self) -> None:
+        for endpoint in self._endpoints:
+            if hasattr(endpoint, "publish"):
+                self.destroy_publisher(endpoint)
+            else:
+                self.destroy_subscription(endpoint)
+        self._endpoints = []
+        self.supervisor = None
+        self._latest_odom_ns = None
+
+    def _command(self, u: np.ndarray, stamp_ns: int):
+        return (messages.twist_stamped(u, stamp_ns) if self._stamped else messages.twist(u))
 
     # -------------------------------------------------------------------------- inputs
     def _on_odom(self, msg: Odometry) -> None:
@@ -81,7 +175,9 @@ class ControllerNode(Node):
         self.supervisor.add_odometry(OdomSample(
             stamp_ns * 1e-9, messages.odometry_state(msg), received,
             messages.orientation_problem(msg.pose.pose.orientation)))
-        self.ticks.on_odometry(stamp_ns)
+        self._latest_odom_ns = stamp_ns
+        if self.ticks is not None:  # inactive: the supervisor still sees the newest sample
+            self.ticks.on_odometry(stamp_ns)
 
     def _on_reference(self, msg: Path) -> None:
         if not self.supervisor.reference_size_ok(len(msg.poses)):
@@ -100,11 +196,11 @@ class ControllerNode(Node):
         """One control step at ROS time ``tick_ns``: supervisor -> publish."""
         start = time.perf_counter()
         output = self.supervisor.tick(tick_ns * 1e-9, jitter_ns * 1e-9)
-        self.cmd_pub.publish(messages.twist(output.command))
+        self.cmd_pub.publish(self._command(output.command, tick_ns))
         if output.result is not None:
             self._publish_paths(tick_ns, output.result)
         self.supervisor.finish(output, time.perf_counter() - start)
-        status = DiagnosticStatus(level=bytes([output.level]), name=STATUS_NAME,
+        status = DiagnosticStatus(level=bytes([output.level]), name=self._status_name,
                                   message=output.message, hardware_id="kideepc_ros")
         status.values = [KeyValue(key=key, value=value)
                          for key, value in output.record.to_values()]
@@ -118,16 +214,6 @@ class ControllerNode(Node):
         if result.reference_window is not None and self.reference_pub.get_subscription_count():
             poses = np.vstack([result.reference_pose, result.reference_window])
             self._reference_paths.publish(poses, tick_ns, self._step_ns)
-
-    def on_shutdown(self) -> None:
-        """Command zero before the node goes away and log the counters."""
-        self.cmd_pub.publish(messages.twist(np.zeros(2)))
-        self.cmd_pub.wait_for_all_acked(Duration(seconds=0.5))
-        sup = self.supervisor
-        self.get_logger().info(
-            f"zero command sent; {sup.ticks} ticks, {sup.core.failures} solver failures, "
-            f"{sup.deadline_misses} deadline misses, {sup.stamp_mismatches} stamp "
-            f"mismatches, {sup.stale_odom} stopped ticks")
 
 
 def main(args: list[str] | None = None) -> None:

@@ -10,11 +10,34 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
-from geometry_msgs.msg import PoseStamped, Quaternion, Twist
+from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
+
+from ..core.trace import STATUS_NAME
 
 ODOM_FRAME = "odom"
 BASE_FRAME = "base_link"
+
+
+STATUS_PREFIX = STATUS_NAME.split(":")[0] + ": "
+"""``kideepc_ros: ``: what every controller's diagnostic status name starts with."""
+
+
+def status_name(fully_qualified_name: str) -> str:
+    """The diagnostic status name of the controller node ``fully_qualified_name``.
+
+    ``/diagnostics`` is global, so the name tells robots apart: ``/controller`` gives
+    :data:`~kideepc_ros.core.trace.STATUS_NAME` (``kideepc_ros: controller``) as before,
+    ``/robot1/controller`` gives ``kideepc_ros: robot1/controller``.
+    """
+    return STATUS_PREFIX + fully_qualified_name.strip("/")
+
+
+def status_node(name: str) -> str | None:
+    """The controller's fully qualified node name of a status name (None: not a controller's)."""
+    if not name.startswith(STATUS_PREFIX):
+        return None
+    return "/" + name[len(STATUS_PREFIX):]
 
 
 def time_msg(nanoseconds: int) -> TimeMsg:
@@ -94,9 +117,25 @@ def twist(u: np.ndarray) -> Twist:
     return msg
 
 
-def twist_command(msg: Twist) -> np.ndarray:
-    """``[u_v, u_omega]`` of a Twist (``linear.x``, ``angular.z``)."""
-    return np.array([msg.linear.x, msg.angular.z], dtype=float)
+def twist_stamped(u: np.ndarray, stamp_ns: int, frame_id: str = BASE_FRAME) -> TwistStamped:
+    """``geometry_msgs/TwistStamped`` of a command (what nav2 and ros2_control's diff drive
+    use on Jazzy), stamped ``stamp_ns``, in the robot's frame."""
+    msg = TwistStamped()
+    msg.header.stamp = time_msg(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.twist = twist(u)
+    return msg
+
+
+def command_type(stamped: bool) -> type:
+    """The ``cmd_vel`` message type: TwistStamped when ``stamped``, else Twist."""
+    return TwistStamped if stamped else Twist
+
+
+def twist_command(msg: Twist | TwistStamped) -> np.ndarray:
+    """``[u_v, u_omega]`` of a Twist or TwistStamped (``linear.x``, ``angular.z``)."""
+    twist_msg = msg.twist if isinstance(msg, TwistStamped) else msg
+    return np.array([twist_msg.linear.x, twist_msg.angular.z], dtype=float)
 
 
 def path(poses: np.ndarray, stamp_ns: int, step_ns: int) -> Path:

@@ -44,12 +44,13 @@ from ..core.config import ConfigError, RecorderSettings
 from .bag_ros import bag_qos, message_class, subscription_qos
 from .common import declare_settings, run_node
 
-RUN_TOPICS = {"odom": "nav_msgs/msg/Odometry", "cmd_vel": "geometry_msgs/msg/Twist",
+RUN_TOPICS = {"odom": "nav_msgs/msg/Odometry",
+              "cmd_vel": None,  # Twist or TwistStamped (stamped_commands): as published
               "/controller/predicted_path": "nav_msgs/msg/Path",
               "/controller/reference_path": "nav_msgs/msg/Path",
               "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
               "/clock": "rosgraph_msgs/msg/Clock"}
-"""Always recorded (``/clock`` exists only in sim clock mode)."""
+"""Always recorded (``/clock`` exists only in sim clock mode); None: the type discovered."""
 
 DISCOVERY_PERIOD = 0.2
 """Seconds between looks at the ROS graph (topics of unknown type, best-effort publishers)."""

@@ -10,7 +10,10 @@
   plant), repeat; without a command within ``step_timeout`` wall seconds the plant steps with
   the held one. A run is deterministic and as fast as the controller.
 
-Both start once ``subscribers`` nodes subscribe ``odom`` (sim clock: and ``/clock``, and a
+Both move only between :meth:`start` and :meth:`stop` (``ugv_sim``'s activate and deactivate):
+stopped, the simulation is paused (no odometry; in sim clock no ``/clock`` either, so ROS time
+stands still) and resumes where it stopped. Both start once ``subscribers`` nodes subscribe
+``odom`` (sim clock: and ``/clock``, and a
 controller publishes ``cmd_vel``), at most :data:`START_WAIT` later, so a recording starts with
 the run's first sample.
 """
@@ -55,7 +58,23 @@ class RealTimePlant:
         self.node = node
         self._plant_ns: int | None = None  # plant time, node clock (ns); None before the start
         self._wait_start = time.monotonic()
-        node.create_timer(1.0 / node.settings.odom_rate, self._on_timer)
+        self._timer = None
+        self._ran = False
+
+    def start(self) -> None:
+        """Publish odometry from now on; after a pause the plant goes on from where it was."""
+        if self._ran:
+            self._plant_ns = self._now_ns()  # the paused time is not simulated
+        self._wait_start = time.monotonic()
+        self._timer = self.node.create_timer(1.0 / self.node.settings.odom_rate, self._on_timer)
+
+    def stop(self) -> None:
+        """Pause: integrate up to now, then no more steps nor odometry."""
+        self._advance_to(self._now_ns())
+        self._ran = self._plant_ns is not None
+        if self._timer is not None:
+            self.node.destroy_timer(self._timer)
+            self._timer = None
 
     def _now_ns(self) -> int:
         return self.node.get_clock().now().nanoseconds
@@ -70,7 +89,8 @@ class RealTimePlant:
     def on_command(self, value: np.ndarray) -> None:
         """Integrate up to now with the old command, then switch to the new one."""
         now_ns = self._now_ns()
-        self._advance_to(now_ns)
+        if self._timer is not None:  # paused: the plant does not move
+            self._advance_to(now_ns)
         self.node.command.set(value, now_ns * 1e-9)
 
     def _on_timer(self) -> None:
@@ -104,9 +124,24 @@ class LockstepPlant:
         self._wait_start = time.monotonic()
         self._last_clock = 0.0
         self.timeout_steps = 0
+        self._timer = None
+        self._command_waiting = False
+
+    def start(self) -> None:
+        """Step from now on: the first step waits for the subscribers; after a pause, the step
+        that waited goes on (at once if its command came meanwhile)."""
+        self._wait_start = time.monotonic()
         self._publish_clock()
-        node.create_timer(POLL_PERIOD, self._supervise,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._timer = self.node.create_timer(POLL_PERIOD, self._supervise,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if self._waiting and self._command_waiting:
+            self._advance()
+
+    def stop(self) -> None:
+        """Pause: no more steps, ROS time stands still."""
+        if self._timer is not None:
+            self.node.destroy_timer(self._timer)
+            self._timer = None
 
     def _sim_time(self) -> float:
         return self.k * self._step_ns * 1e-9
@@ -114,7 +149,8 @@ class LockstepPlant:
     def on_command(self, value: np.ndarray) -> None:
         """The command for step k: apply it and step at once if the step waits for it."""
         self.node.command.set(value, self._sim_time())
-        if self._waiting:
+        self._command_waiting = True
+        if self._waiting and self._timer is not None:
             self._advance()
 
     def _publish_clock(self) -> None:
@@ -130,7 +166,7 @@ class LockstepPlant:
 
     def _advance(self) -> None:
         """Apply the command for step k, step the plant, publish step k + 1."""
-        self._waiting = False
+        self._waiting = self._command_waiting = False
         self.node.plant.step(self.node.command.at(self._sim_time()))
         self.k += 1
         self._publish_step()

@@ -37,6 +37,10 @@ class WallTicks:
         self._timer = node.create_timer(period_ns * 1e-9, self._on_timer)
         self._expected_ns = self._now_ns() + period_ns
 
+    def close(self) -> None:
+        """Stop ticking for good (the node deactivates): the timer is destroyed."""
+        self._node.destroy_timer(self._timer)
+
     def _now_ns(self) -> int:
         return self._node.get_clock().now().nanoseconds
 
@@ -69,9 +73,16 @@ class LockstepTicks:
         self._latest_stamp_ns: int | None = None
         self._last_tick_ns: int | None = None
         self._pending_ns: int | None = None
-        node.create_timer(period_ns * 1e-9, self._on_timer)
+        self._timer = node.create_timer(period_ns * 1e-9, self._on_timer)
         self._guard = node.create_timer(SIM_ODOM_WAIT, self._on_guard, autostart=False,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def close(self) -> None:
+        """Stop ticking for good (the node deactivates): both timers are destroyed, a tick
+        waiting for its odometry is dropped."""
+        self._pending_ns = None
+        self._node.destroy_timer(self._guard)
+        self._node.destroy_timer(self._timer)
 
     def _now_ns(self) -> int:
         return self._node.get_clock().now().nanoseconds

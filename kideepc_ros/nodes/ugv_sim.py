@@ -1,9 +1,14 @@
 """Node ``ugv_sim``: the paper's UGV (:class:`~kideepc_ros.core.plant.SimulatedUGV`) on ROS.
 
 Publishes ``nav_msgs/Odometry`` on ``odom`` (frame ``odom``, child ``base_link``) and applies
-the ``geometry_msgs/Twist`` received on ``cmd_vel`` (``linear.x`` = u_v, ``angular.z`` =
-u_omega, clipped; NaN -> 0). A command older than ``cmd_timeout`` is no longer applied. How
-the plant moves in each clock mode (``clock_mode``: wall or sim) is in :mod:`.sim_steppers`.
+the ``geometry_msgs/Twist`` (``TwistStamped`` with ``stamped_commands``) received on
+``cmd_vel`` (``linear.x`` = u_v, ``angular.z`` = u_omega, clipped; NaN -> 0). A command older
+than ``cmd_timeout`` is no longer applied. How the plant moves in each clock mode
+(``clock_mode``: wall or sim) is in :mod:`.sim_steppers`.
+
+A managed (lifecycle) node: ``configure`` builds the plant and the endpoints, ``activate``
+starts the simulation, ``deactivate`` pauses it (sim clock: ROS time stands still),
+``cleanup`` releases the plant; ``autostart`` (default) configures and activates at start-up.
 """
 
 from __future__ import annotations
@@ -11,18 +16,19 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from ..core.config import SimSettings
 from ..core.plant import HeldCommand, SimulatedUGV
 from . import messages
-from .common import declare_settings, keep_use_sim_time, run_node
-from .sim_steppers import plant_stepper
+from .common import autostart, declare_settings, keep_use_sim_time, run_node
+from .sim_steppers import LockstepPlant, RealTimePlant, plant_stepper
+
+SUCCESS = TransitionCallbackReturn.SUCCESS
 
 
-class UgvSimNode(Node):
+class UgvSimNode(LifecycleNode):
     """The simulated UGV; see the module docstring for the topics and clock modes."""
 
     NAME = "ugv_sim"
@@ -30,30 +36,66 @@ class UgvSimNode(Node):
     def __init__(self) -> None:
         super().__init__(self.NAME)
         self.settings: SimSettings = declare_settings(self, SimSettings, "ugv_sim.yaml")
-        s = self.settings
         keep_use_sim_time(self)
+        self.stepper: RealTimePlant | LockstepPlant | None = None
+        if self.settings.autostart:
+            autostart(self)
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Build the plant, the odometry publisher, the command subscription, the stepper."""
+        s = self.settings
         self.plant = SimulatedUGV(s)
         self._pose_std = np.asarray(s.pose_noise_std)
         self._twist_std = np.asarray(s.twist_noise_std)
         self.command = HeldCommand(s.cmd_timeout)
         self.odom_pub = self.create_publisher(Odometry, "odom", 10)
-        self.cmd_sub = self.create_subscription(Twist, "cmd_vel", self._on_cmd, 10)
+        self.cmd_sub = self.create_subscription(messages.command_type(s.stamped_commands),
+                                                "cmd_vel", self._on_cmd, 10)
         self.stepper = plant_stepper(self)
         self.get_logger().info(
             f"UGV sim: Ts={s.sample_time} s, tau_v={s.tau_v} s, tau_omega={s.tau_omega} s, "
             f"clock {s.clock_mode}, cmd_timeout {s.cmd_timeout} s")
+        return SUCCESS
 
-    def _on_cmd(self, msg: Twist) -> None:
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Run the simulation."""
+        self.stepper.start()
+        return SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Pause the simulation."""
+        self.stepper.stop()
+        return SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release the plant and the endpoints."""
+        self._release()
+        return SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Log how far the simulation got."""
+        if self.stepper is not None:
+            self.stepper.stop()
+            self.get_logger().info(self.stepper.summary())
+            self._release()
+        return SUCCESS
+
+    def _release(self) -> None:
+        self.stepper.stop()
+        clock_pub = getattr(self.stepper, "clock_pub", None)
+        if clock_pub is not None:
+            self.destroy_publisher(clock_pub)
+        self.destroy_publisher(self.odom_pub)
+        self.destroy_subscription(self.cmd_sub)
+        self.stepper = None
+
+    def _on_cmd(self, msg) -> None:
         self.stepper.on_command(self.plant.clip(messages.twist_command(msg)))
 
     def publish_odom(self, stamp_ns: int) -> None:
         """The measured state as odometry stamped ``stamp_ns``."""
         self.odom_pub.publish(messages.odometry(self.plant.measure(), stamp_ns,
                                                 self._pose_std, self._twist_std))
-
-    def on_shutdown(self) -> None:
-        """Log how far the simulation got."""
-        self.get_logger().info(self.stepper.summary())
 
 
 def main(args: list[str] | None = None) -> None:

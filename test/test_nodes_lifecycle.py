@@ -1,0 +1,124 @@
+"""The controller as a managed node, driven like nav2's lifecycle manager does: a plain rclpy
+client calls ``/controller/change_state`` and ``/controller/get_state`` (lock-stepped sim clock:
+fast and deterministic)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Twist, TwistStamped
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from ros_fixtures import RosSession, ros  # noqa: F401
+
+from kideepc_ros.core.config import load_controller_settings
+from kideepc_ros.core.metrics import euclidean_errors
+from kideepc_ros.core.trace import TickRecord
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+SERVICE_TIMEOUT = 30.0
+
+
+class LifecycleClient:
+    """What nav2's lifecycle manager does to one node: get_state / change_state."""
+
+    def __init__(self, ros: RosSession, node: str) -> None:  # noqa: F811
+        self.ros = ros
+        self.change = ros.node.create_client(ChangeState, f"{node}/change_state")
+        self.get = ros.node.create_client(GetState, f"{node}/get_state")
+        for client in (self.change, self.get):
+            if not ros.spin_until(client.service_is_ready, SERVICE_TIMEOUT, alive=("controller",)):
+                pytest.fail(f"{client.srv_name} not available\n{ros.logs()}")
+
+    def _call(self, client: Any, request: Any) -> Any:
+        future = client.call_async(request)
+        if not self.ros.spin_until(future.done, SERVICE_TIMEOUT):
+            pytest.fail(f"{client.srv_name}: no answer\n{self.ros.logs()}")
+        return future.result()
+
+    def state(self) -> int:
+        return self._call(self.get, GetState.Request()).current_state.id
+
+    def transition(self, transition_id: int) -> bool:
+        return self._call(self.change, ChangeState.Request(
+            transition=Transition(id=transition_id))).success
+
+
+def _errors(records: list[TickRecord]) -> np.ndarray:
+    tracking = [r for r in records if r.phase == "tracking"]
+    return euclidean_errors(np.array([[r.x, r.y] for r in tracking]),
+                            np.array([[r.ref_x, r.ref_y] for r in tracking]))
+
+
+def _tracking(records: list[tuple[bytes, TickRecord]], since: int) -> int:
+    return sum(r.phase == "tracking" for _, r in records[since:])
+
+
+@pytest.mark.parametrize("stamped", [False, True], ids=["twist", "twist_stamped"])
+def test_lifecycle_manager_drives_the_controller(ros: RosSession, stamped: bool) -> None:  # noqa: F811
+    settings = load_controller_settings()
+    flag = f"stamped_commands:={str(stamped).lower()}"
+    records = ros.collect_records()
+    commands = ros.collect(TwistStamped if stamped else Twist, "cmd_vel")
+    ros.start("controller", "clock_mode:=sim", "use_sim_time:=true", "autostart:=false", flag)
+    manager = LifecycleClient(ros, "/controller")
+    assert manager.state() == State.PRIMARY_STATE_UNCONFIGURED
+    assert manager.transition(Transition.TRANSITION_CONFIGURE), ros.logs()
+    assert manager.state() == State.PRIMARY_STATE_INACTIVE
+    ros.wait_subscriptions_matched(alive=("controller",))
+    ros.start("ugv_sim", "clock_mode:=sim", "step_timeout:=0.5", flag)
+    ros.spin_for(1.0)
+    assert not records, "an inactive controller ticked"
+
+    # First activation: collection, then tracking.
+    assert manager.transition(Transition.TRANSITION_ACTIVATE), ros.logs()
+    assert manager.state() == State.PRIMARY_STATE_ACTIVE
+    assert ros.spin_until(lambda: _tracking(records, 0) >= 100, 300.0,
+                          alive=("controller", "ugv_sim")), ros.logs()
+    first = [r for _, r in records]
+    assert first[0].phase == "collecting"
+    assert sum(r.phase == "collecting" for r in first) >= settings.data_length
+
+    # Deactivate: a zero command, then no ticks while inactive (the sim keeps stepping).
+    assert manager.transition(Transition.TRANSITION_DEACTIVATE), ros.logs()
+    assert manager.state() == State.PRIMARY_STATE_INACTIVE
+    ros.spin_for(0.5)
+    settled = len(records)
+    ros.spin_for(2.0)
+    assert len(records) == settled, "ticks while inactive"
+    last = messages_command(commands[-1], stamped)
+    assert last == (0.0, 0.0), last
+
+    # Activate again: resync (a fresh initial window), then tracking with a small error.
+    assert manager.transition(Transition.TRANSITION_ACTIVATE), ros.logs()
+    assert ros.spin_until(lambda: _tracking(records, settled) >= 500, 300.0,
+                          alive=("controller", "ugv_sim")), ros.logs()
+    again = [r for _, r in records[settled:]]
+    phases = [r.phase for r in again]
+    resync = settings.t_ini  # T_ini + 1 fresh samples: the last one is the first solve's
+    assert phases[:resync] == ["resync"] * resync, phases[:resync + 3]
+    assert set(phases[resync:]) == {"tracking"}, set(phases[resync:])
+    errors = _errors(again)
+    print(f"after re-activation: first {errors[0]:.4f} m, peak {errors.max():.4f} m, mean "
+          f"{errors.mean():.4f} m, last 50 max {errors[-50:].max():.4f} m")
+    # The reference went on during the resync while the robot stood: it catches up.
+    assert errors[0] < 0.02 and errors.max() < 0.5, (errors[0], errors.max())
+    assert errors[-50:].max() < 0.01, errors[-50:]
+    assert again[-1].failures == 0 and again[-1].stamp_mismatches == 0
+
+    # Down again, clean up, shut down: the node exits by itself with status 0.
+    for transition, state in ((Transition.TRANSITION_DEACTIVATE, State.PRIMARY_STATE_INACTIVE),
+                              (Transition.TRANSITION_CLEANUP, State.PRIMARY_STATE_UNCONFIGURED)):
+        assert manager.transition(transition), ros.logs()
+        assert manager.state() == state
+    assert manager.transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN), ros.logs()
+    assert ros.children["controller"].wait(10.0) == 0, ros.log("controller")
+    assert ros.stop("ugv_sim") == 0
+
+
+def messages_command(msg: Twist | TwistStamped, stamped: bool) -> tuple[float, float]:
+    twist = msg.twist if stamped else msg
+    return (twist.linear.x, twist.angular.z)
