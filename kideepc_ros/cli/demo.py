@@ -41,6 +41,7 @@ from .common import (
     non_negative_int,
     plain,
     positive_float,
+    positive_int,
     write_json,
 )
 
@@ -73,6 +74,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, metavar="DIR",
                         help="output directory (default: runs/demo-<timestamp>)")
     parser.add_argument("--no-record", action="store_true", help="do not start the recorder")
+    parser.add_argument("--robots", type=positive_int, default=1, metavar="K",
+                        help="run K sim + controller pairs in one domain, robot i in namespace "
+                        "/robot<i>, and report each (K > 1: wall clock, no recording)")
     parser.set_defaults(func=run)
 
 
@@ -116,11 +120,35 @@ def _params_file(args: argparse.Namespace, node: str) -> list[str]:
     return ["--params-file", str(path.resolve())] if path else []
 
 
+def namespaces(robots: int) -> list[str]:
+    """The robots' namespaces: none for one robot, ``/robot1`` .. ``/robot<K>`` for K."""
+    return [""] if robots == 1 else [f"/robot{i}" for i in range(1, robots + 1)]
+
+
+def _child(namespace: str, node: str) -> str:
+    """A child's name: the node's, prefixed with its robot for several robots."""
+    return f"{namespace.strip('/')}/{node}" if namespace else node
+
+
 def _commands(args: argparse.Namespace, settings: ControllerSettings,
               out: Path) -> dict[str, list[str]]:
-    controller = [*_params_file(args, "controller"), "-p", f"method:={settings.method}",
+    if getattr(args, "robots", 1) == 1:
+        return _robot_commands(args, settings, out, "")
+    commands: dict[str, list[str]] = {}
+    for namespace in namespaces(args.robots):
+        commands.update(_robot_commands(args, settings, out, namespace))
+    return commands
+
+
+def _robot_commands(args: argparse.Namespace, settings: ControllerSettings, out: Path,
+                    namespace: str) -> dict[str, list[str]]:
+    remap = ["-r", f"__ns:={namespace}"] if namespace else []
+    controller = [*remap, *_params_file(args, "controller"), "-p", f"method:={settings.method}",
                   "-p", f"clock_mode:={args.clock}"]
-    sim = [*_params_file(args, "ugv_sim"), "-p", f"clock_mode:={args.clock}"]
+    sim = [*remap, *_params_file(args, "ugv_sim"), "-p", f"clock_mode:={args.clock}"]
+    if namespace:
+        return {_child(namespace, "controller"): processes.node_command("controller", controller),
+                _child(namespace, "ugv_sim"): processes.node_command("ugv_sim", sim)}
     if args.clock == "sim":
         controller += ["-p", "use_sim_time:=true"]
     record = not args.no_record and importlib.util.find_spec("kideepc_ros.nodes.recorder")
@@ -152,6 +180,11 @@ def run(args: argparse.Namespace) -> int:
     """Run the demo; 0 when the run completed and every child exited with 0 (a ConfigError:
     2, mapped by :func:`kideepc_ros.cli.main`)."""
     settings = _settings(args)
+    robots = getattr(args, "robots", 1)
+    if robots > 1 and (args.clock != "wall" or not args.no_record):
+        raise ConfigError(f"--robots {robots} needs --clock wall (each lock-stepped sim would "
+                          "publish its own /clock) and --no-record (the recorder records one "
+                          "robot's topics)")
     collection = settings.data_length * settings.sample_time
     duration = args.duration or collection + settings.reference_period
     if duration <= collection + settings.sample_time:
@@ -166,12 +199,20 @@ def run(args: argparse.Namespace) -> int:
     load = processes.start_load(args.load)
     try:
         with lease_domain() as lease:
-            outcome = _run_children(commands, lease.domain_id, settings, duration, out, stop)
+            outcome = _run_children(commands, lease.domain_id, settings, duration, out, stop,
+                                    namespaces(robots))
     finally:
         for process in load:
             processes.stop(process)
         for s, handler in previous.items():
             signal.signal(s, handler)
+    if robots > 1:
+        report = _robots_report(settings, args, duration, out, lease.domain_id, outcome)
+        write_json(out / "demo.json", report)
+        print(_robots_table(report))
+        if outcome["interrupted"]:
+            return 130
+        return 0 if report["completed"] and not any(report["exit_codes"].values()) else 1
     report = _report(settings, args.clock, duration, out, lease.domain_id, outcome)
     report["load_processes"] = args.load
     _judge(report, settings, args)
@@ -183,26 +224,35 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_children(commands: dict[str, list[str]], domain_id: int, settings: ControllerSettings,
-                  duration: float, out: Path, stop: _StopRequest) -> dict[str, Any]:
-    """Start the children, follow the ticks until ``duration``, stop them; what happened."""
+                  duration: float, out: Path, stop: _StopRequest,
+                  robots: list[str] | None = None) -> dict[str, Any]:
+    """Start the children, follow the ticks until ``duration``, stop them; what happened.
+
+    ``robots``: the robots' namespaces (default: one robot, no namespace)."""
+    robots = robots or [""]
+    controllers = [_child(ns, "controller") for ns in robots]
+    sims = [_child(ns, "ugv_sim") for ns in robots]
     env = processes.isolated_env(domain_id)
     children: dict[str, subprocess.Popen] = {}
     follower = TickFollower(domain_id, stop)
     outcome: dict[str, Any] = {"interrupted": False, "completed": False, "error": "",
-                               "exit_codes": {}, "records": follower.records}
+                               "exit_codes": {}, "records": follower.records,
+                               "by_node": follower.by_node}
     start = time.monotonic()
     try:
         def launch(name: str) -> None:
-            print(f"starting {name} (log {out / 'logs' / (name + '.log')})", flush=True)
-            children[name] = processes.start(commands[name], env,
-                                             out / "logs" / f"{name}.log")
+            log = out / "logs" / f"{name.replace('/', '-')}.log"
+            print(f"starting {name} (log {log})", flush=True)
+            children[name] = processes.start(commands[name], env, log)
 
         if "recorder" in commands:
             launch("recorder")
-        launch("controller")
-        # The controller's endpoints appear once its solver is built; this process and the
-        # recorder subscribe to them before the sim (and so the run) starts.
-        if not follower.wait(follower.matched, START_TIMEOUT, children):
+        for name in controllers:
+            launch(name)
+        # The controllers' endpoints appear once their solvers are built; this process and
+        # the recorder subscribe to them before the sims (and so the run) start.
+        if not follower.wait(lambda: follower.matched(len(controllers)), START_TIMEOUT,
+                             children):
             outcome["error"] = follower.error or "the controller did not come up"
             return outcome
         if "recorder" in commands and not follower.wait(
@@ -210,9 +260,11 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
                 and follower.node.count_subscribers("cmd_vel") >= 1, 10.0, children):
             print("warning: the recorder has not subscribed to the controller's topics",
                   file=sys.stderr)
-        launch("ugv_sim")
-        outcome["completed"] = follower.follow(duration, settings.sample_time, children,
-                                               STALL_TIMEOUT)
+        for name in sims:
+            launch(name)
+        outcome["completed"] = follower.follow(
+            duration, settings.sample_time, children, STALL_TIMEOUT,
+            nodes=[f"{ns}/controller" for ns in robots] if robots != [""] else None)
         outcome["error"] = follower.error
     except KeyboardInterrupt:
         stop.signal = stop.signal or "SIGINT"
@@ -220,13 +272,77 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
         if stop:
             outcome["interrupted"] = True
             outcome["error"] = f"interrupted ({stop.signal})"
-        for name in ("controller", "recorder", "ugv_sim"):
+        for name in (*controllers, "recorder", *sims):
             if name in children:
                 outcome["exit_codes"][name] = processes.stop(children[name])
         follower.close()
         processes.clean_shared_memory()
         outcome["wall_time_s"] = time.monotonic() - start
     return outcome
+
+
+def _robots_report(settings: ControllerSettings, args: argparse.Namespace, duration: float,
+                   out: Path, domain_id: int, outcome: dict[str, Any]) -> dict[str, Any]:
+    """``demo.json`` of several robots: each robot's figures (as one robot's demo) and the
+    totals; the verdict of each against the one offline run of the configuration."""
+    robots: dict[str, Any] = {}
+    for namespace in namespaces(args.robots):
+        node = f"{namespace}/controller"
+        codes = {name: code for name, code in outcome["exit_codes"].items()
+                 if name.startswith(namespace.strip("/") + "/")}
+        report = _report(settings, args.clock, duration, out, domain_id,
+                         {**outcome, "records": outcome["by_node"].get(node, []),
+                          "exit_codes": codes})
+        _judge(report, settings, args)
+        robots[namespace] = report
+    rows = list(robots.values())
+    work_p99 = [r["work_ms"]["p99"] for r in rows]
+    errors = [r["mean_error_m"] for r in rows]
+    return {
+        "method": settings.method, "solver": settings.solver, "clock": args.clock,
+        "duration_s": duration, "robots": robots, "robot_count": len(robots),
+        "completed": outcome["completed"], "error": outcome["error"], "domain_id": domain_id,
+        "wall_time_s": outcome.get("wall_time_s", math.nan),
+        "exit_codes": outcome["exit_codes"], "load_processes": args.load,
+        "totals": {
+            "mean_error_m": sum(errors) / len(errors) if errors else math.nan,
+            "max_mean_error_m": max(errors, default=math.nan),
+            "failures": sum(r["failures"] for r in rows),
+            "deadline_misses": sum(r["deadline_misses"] for r in rows),
+            "stamp_mismatches": sum(r["stamp_mismatches"] for r in rows),
+            "stale_odom": sum(r["stale_odom"] for r in rows),
+            "work_ms_p99_max": max(work_p99, default=math.nan),
+            "ticks": sum(r["ticks"] for r in rows),
+            "ticks_expected": sum(r["ticks_expected"] for r in rows),
+            "verdicts": [r["verdict"] for r in rows]},
+        "logs": str(out / "logs"),
+    }
+
+
+def _robots_table(report: dict[str, Any]) -> str:
+    head = (f"kideepc demo: {report['robot_count']} robots, {report['method']} "
+            f"({report['solver']}), {report['clock']} clock, {report['duration_s']:g} s of ROS "
+            f"time in {report['wall_time_s']:.1f} s wall (domain {report['domain_id']})")
+    lines = [head, "| robot | mean error [m] | failures | deadline misses | stamp mismatches "
+             "| tick work median / p99 / max [ms] | ticks | verdict |",
+             "|---|---:|---:|---:|---:|---|---|---|"]
+    for namespace, r in report["robots"].items():
+        w = r["work_ms"]
+        lines.append(f"| {namespace} | {r['mean_error_m']:.4f} | {r['failures']} | "
+                     f"{r['deadline_misses']} | {r['stamp_mismatches']} | {w['median']:.2f} / "
+                     f"{w['p99']:.2f} / {w['max']:.2f} | {r['ticks']}/{r['ticks_expected']} | "
+                     f"{r['verdict']} |")
+    t = report["totals"]
+    lines.append(f"| total | {t['mean_error_m']:.4f} (mean; worst {t['max_mean_error_m']:.4f})"
+                 f" | {t['failures']} | {t['deadline_misses']} | {t['stamp_mismatches']} | "
+                 f"p99 worst {t['work_ms_p99_max']:.2f} | {t['ticks']}/{t['ticks_expected']} | "
+                 f"|")
+    codes = ", ".join(f"{k} {v}" for k, v in report["exit_codes"].items())
+    lines.append(f"exit codes: {codes}")
+    if report["error"]:
+        lines.append(f"NOT COMPLETED: {report['error']}")
+    lines.append(f"report {Path(report['logs']).parent / 'demo.json'}")
+    return "\n".join(lines)
 
 
 def _report(settings: ControllerSettings, clock: str, duration: float, out: Path,

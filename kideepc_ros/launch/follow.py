@@ -1,7 +1,9 @@
-"""Following a run from outside: the controller's per-tick records from ``/diagnostics``.
+"""Following a run from outside: the controllers' per-tick records from ``/diagnostics``.
 
 Used by ``kideepc demo``: joins the run's domain with a context of its own, so the caller's
-ROS setup (if any) is untouched.
+ROS setup (if any) is untouched. ``/diagnostics`` is global; each controller's status name
+carries its fully qualified node name (:func:`kideepc_ros.nodes.messages.status_name`), so
+several robots (``/robot1/controller``, ...) are told apart.
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.metrics import euclidean_errors
-from ..core.trace import TickRecord, records_from_statuses
+from ..core.trace import TickRecord
+from ..nodes.messages import status_node
 
 PROGRESS_PERIOD = 5.0
 """Wall seconds between two progress lines."""
@@ -43,17 +46,25 @@ class TickFollower:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.records: list[TickRecord] = []
+        """Every controller's records, in arrival order."""
+        self.by_node: dict[str, list[TickRecord]] = {}
+        """The records of each controller, by its fully qualified node name."""
         self.error = ""
         self._stop = stop
         self.subscription = self.node.create_subscription(
             DiagnosticArray, "/diagnostics", self._on_diagnostics, QoSProfile(depth=1000))
 
-    def matched(self) -> bool:
-        """This follower receives the controller's diagnostics (publisher matched)."""
-        return self.subscription.get_publisher_count() > 0
+    def matched(self, count: int = 1) -> bool:
+        """This follower receives the diagnostics of ``count`` publishers (controllers)."""
+        return self.subscription.get_publisher_count() >= count
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        self.records += records_from_statuses([msg])
+        for status in msg.status:
+            node = status_node(status.name)
+            if node is not None:
+                record = TickRecord.from_values([(kv.key, kv.value) for kv in status.values])
+                self.records.append(record)
+                self.by_node.setdefault(node, []).append(record)
 
     def _problem(self, children: dict[str, subprocess.Popen]) -> str:
         if self._stop:
@@ -77,24 +88,31 @@ class TickFollower:
         return predicate()
 
     def follow(self, duration: float, sample_time: float,
-               children: dict[str, subprocess.Popen], stall_timeout: float) -> bool:
-        """Spin until the ticks cover ``duration`` s of ROS time from the first tick that used
+               children: dict[str, subprocess.Popen], stall_timeout: float,
+               nodes: list[str] | None = None) -> bool:
+        """Spin until the ticks of every controller in ``nodes`` (fully qualified names;
+        default: any one) cover ``duration`` s of ROS time from its first tick that used
         odometry; False (and :attr:`error`) on a child exit or no progress for
         ``stall_timeout`` wall seconds."""
-        seen = 0
-        begin: float | None = None
+        seen: dict[str, int] = {}
+        begin: dict[str, float] = {}
         last_progress = last_print = time.monotonic()
         while True:
             self.executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
-            for record in self.records[seen:]:
-                if record.phase != "stopped":
-                    last_progress = now
-                    if begin is None:
-                        begin = record.stamp
-            seen = len(self.records)
-            if begin is not None and self.records[-1].stamp >= (
-                    begin + duration - 1.5 * sample_time):
+            for node, records in self.by_node.items():
+                for record in records[seen.get(node, 0):]:
+                    if record.phase != "stopped":
+                        last_progress = now
+                        begin.setdefault(node, record.stamp)
+                seen[node] = len(records)
+
+            def done(node: str) -> bool:
+                records = self.by_node.get(node)
+                return bool(records) and node in begin and records[-1].stamp >= (
+                    begin[node] + duration - 1.5 * sample_time)
+
+            if all(map(done, nodes)) if nodes else any(map(done, self.by_node)):
                 return True
             self.error = self._problem(children)
             if not self.error and now - last_progress > stall_timeout:
@@ -103,7 +121,9 @@ class TickFollower:
                 return False
             if now - last_print >= PROGRESS_PERIOD and self.records:
                 last_print = now
-                print(_progress(self.records[-1], begin), flush=True)
+                for node, records in sorted(self.by_node.items()):
+                    label = f"{node:<20}" if len(self.by_node) > 1 else ""
+                    print(label + _progress(records[-1], begin.get(node)), flush=True)
 
     def close(self) -> None:
         """Leave the domain."""
