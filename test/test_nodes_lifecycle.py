@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
@@ -122,3 +123,31 @@ def test_lifecycle_manager_drives_the_controller(ros: RosSession, stamped: bool)
 def messages_command(msg: Twist | TwistStamped, stamped: bool) -> tuple[float, float]:
     twist = msg.twist if stamped else msg
     return (twist.linear.x, twist.angular.z)
+
+
+def test_namespaced_robot_topics_services_and_status_name(ros: RosSession) -> None:  # noqa: F811
+    """Under ``__ns:=/robot1`` every name is the robot's: odom, cmd_vel, ~/reference, the
+    lifecycle services; /diagnostics and /clock stay global, the status names the node."""
+    namespace = ("-r", "__ns:=/robot1")
+    names: list[str] = []
+
+    def on_diagnostics(msg: Any) -> None:
+        names.extend(status.name for status in msg.status)
+
+    ros.node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 100)
+    ros.start("controller", "clock_mode:=sim", "use_sim_time:=true", ros_args=namespace)
+    ros.wait_subscriptions_matched(alive=("controller",))
+    ros.start("ugv_sim", "clock_mode:=sim", ros_args=namespace)
+    assert ros.spin_until(lambda: len(names) >= 20, 120.0, alive=("controller", "ugv_sim"))
+    assert set(names) == {"kideepc_ros: robot1/controller"}
+    topics = dict(ros.node.get_topic_names_and_types())
+    for topic in ("/robot1/odom", "/robot1/cmd_vel", "/robot1/controller/reference",
+                  "/robot1/controller/predicted_path", "/diagnostics", "/clock"):
+        assert topic in topics, sorted(topics)
+    assert not {"/odom", "/cmd_vel", "/controller/reference"} & set(topics)
+    services = dict(ros.node.get_service_names_and_types())
+    assert "/robot1/controller/change_state" in services
+    manager = LifecycleClient(ros, "/robot1/controller")
+    assert manager.state() == State.PRIMARY_STATE_ACTIVE  # autostart
+    assert ros.stop("controller") == 0
+    assert ros.stop("ugv_sim") == 0
