@@ -8,7 +8,7 @@ import pytest
 from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.plant import SimulatedUGV
 from kideepc_ros.core.solvers import SolveResult
-from kideepc_ros.core.supervisor import OdomSample, Supervisor, carried_forward
+from kideepc_ros.core.supervisor import OdomSample, Supervisor, carried_forward, interpolated
 from kideepc_ros.core.trace import Health, Phase
 
 pytestmark: list = []  # fast tier: no ROS, no install
@@ -242,3 +242,29 @@ def test_a_too_fast_reference_is_slowed_down_and_a_far_one_warned(tracking):
     assert followed.speed_range()["v_max"] == pytest.approx(1.0)
     message = _run(supervisor, plant, 1, ticks)[0].message
     assert "2.00x too fast for the bounds" in message and "m from the robot" in message
+
+
+def test_interpolated_between_the_samples_around_a_tick():
+    history = [OdomSample(0.00, np.array([0.0, 0.0, 3.1, 0.2, 0.0])),
+               OdomSample(0.02, np.array([1.0, 2.0, -3.1, 0.4, 1.0]))]
+    state = interpolated(history, 0.005, 0.05)
+    np.testing.assert_allclose(state[[0, 1, 3, 4]], [0.25, 0.5, 0.25, 0.25])
+    assert state[2] == pytest.approx(3.1 + 0.25 * (2 * math.pi - 6.2))  # the short way
+    np.testing.assert_array_equal(interpolated(history, 0.02, 0.05), history[1].state)
+    assert interpolated(history, 0.03, 0.05) is None  # no sample after it yet
+    assert interpolated(history, 0.01, 0.01) is None  # the samples are too far apart
+
+
+def test_wall_clock_late_ticks_stay_out_of_the_data_window():
+    supervisor = _supervisor(clock_mode="wall")
+    tolerance = supervisor.settings.grid_tolerance
+    state = np.array([0.0, 0.0, 0.0, 0.3, 0.0])
+    for k in range(12):  # odometry at 50 Hz, ticks at 20 Hz; the fourth tick starts late
+        for i in range(5):
+            t = 0.05 * k + 0.01 * i
+            if i % 2 == 0:
+                supervisor.add_odometry(OdomSample(t, carried_forward(state, t), t))
+        late = tolerance + 0.01 if k == 3 else 0.0
+        supervisor.finish(supervisor.tick(0.05 * k + 0.013, jitter=late))
+    assert supervisor.off_grid == 1
+    assert supervisor.core.data.count == 12 - 1 - 1  # the pending pair of the last tick too

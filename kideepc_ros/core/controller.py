@@ -141,6 +141,21 @@ class RecedingHorizonController:
         self._rebased = True
         return self._anchor or self.phase == COLLECTING
 
+    def revise_pending(self, state: np.ndarray | None, trusted: bool) -> None:
+        """Replace the state of the last step's pair, before the next step records it.
+
+        The supervisor knows the state at the last tick better once the odometry after it
+        has arrived (interpolation instead of extrapolation): ``state`` (5,), or None to keep
+        the estimate; ``trusted`` decides whether the pair enters the data window (3c).
+        """
+        if self._pending is None:
+            return
+        u, old, _ = self._pending
+        if state is not None:
+            state = np.array(state, dtype=float)
+            state[2] = old[2] + _wrap(state[2] - old[2])  # on the unwrapped heading
+        self._pending = (u, old if state is None else state, trusted)
+
     def mark_gap(self) -> None:
         """Measurements were missing or invalid: forget the pending pair and rebuild the
         initial window from T_ini + 1 fresh consecutive samples before solving again."""

@@ -31,6 +31,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,6 +51,8 @@ whenever the phase changes (e.g. when tracking starts)."""
 REBASE_SAMPLES = 3
 """Consecutive odometry samples, consistent with each other but not with the last accepted
 one, that make a re-based frame (a single outlier is a glitch)."""
+HISTORY = 16
+"""Odometry samples kept for interpolating the state at a past tick."""
 NOTE_TICKS = 20
 """Ticks a one-off event (a refused reference, a glitch) stays in the diagnostics (1 s)."""
 
@@ -89,6 +93,27 @@ class TickOutput:
     level: Health = Health.OK
     message: str = ""
     started: float = 0.0
+
+
+def interpolated(history: Sequence[OdomSample], when: float,
+                 widest: float) -> np.ndarray | None:
+    """The state at time ``when`` (s) interpolated between the samples of ``history`` (oldest
+    first) just before and just after it, or None when none brackets it within ``widest``
+    seconds. Positions and velocities linearly, the heading along the shorter way."""
+    after = next((i for i, sample in enumerate(history) if sample.stamp >= when), None)
+    if after is None:
+        return None
+    late = history[after]
+    if late.stamp == when or after == 0:
+        return late.state.copy() if late.stamp == when else None
+    early = history[after - 1]
+    span = late.stamp - early.stamp
+    if not 0.0 < span <= widest:
+        return None
+    share = (when - early.stamp) / span
+    state = early.state + share * (late.state - early.state)
+    state[2] = early.state[2] + share * _wrap(float(late.state[2] - early.state[2]))
+    return state
 
 
 def _wrap(angle: float) -> float:
@@ -139,6 +164,8 @@ class Supervisor:
         self._pe_tick = -PE_RANK_TICKS
         self._pe_phase = ""
         self._good: OdomSample | None = None  # the last accepted valid sample
+        self._history: deque[OdomSample] = deque(maxlen=HISTORY)
+        self._previous_tick: tuple[float, bool] | None = None  # (time, started on time)
         self._candidates: list[OdomSample] = []
         self._events: list[tuple[Health, str, int]] = []
         self._awaiting_reference = False
@@ -161,6 +188,8 @@ class Supervisor:
         if not jump:
             self._odom = sample  # an invalid one too: the tick stops on it
             self._good = sample if usable else last
+            if usable:
+                self._history.append(sample)
             self._candidates.clear()
             return
         if self._candidates and self._jump(self._candidates[-1], sample):
@@ -171,6 +200,8 @@ class Supervisor:
             return
         self._candidates.clear()
         self._odom = self._good = sample
+        self._history.clear()
+        self._history.append(sample)
         self._used_stamp = None
         if self.core.rebase():
             self._note(Health.WARN, f"odometry frame re-based ({jump}): resync, the reference "
@@ -304,6 +335,7 @@ class Supervisor:
                     self.core.mark_gap()
                     self._in_gap = True
             self._used_stamp = None
+            self._previous_tick = None
             output.notes.append((Health.WARN, f"stopped: {problem}"))
         else:
             odom = self._odom
@@ -311,10 +343,13 @@ class Supervisor:
             self._used_stamp = odom.stamp
             ahead = 0.0 if self.lockstep else max(0.0, now - odom.stamp)
             state = self.core.unwrap(carried_forward(odom.state, ahead))
-            on_grid = not mismatch and (self.lockstep or max(ahead, jitter)
-                                        <= settings.grid_tolerance)
-            self.off_grid += not on_grid
-            result = self.core.step(state, trusted=on_grid)
+            if self.lockstep:
+                self.off_grid += mismatch
+                result = self.core.step(state, trusted=not mismatch)
+            else:
+                self._record_previous_tick()
+                result = self.core.step(state, trusted=False)  # decided at the next tick
+                self._previous_tick = (now, jitter <= settings.grid_tolerance)
             output.result = result
             output.command = result.u
             _fill(record, state, result)
@@ -381,6 +416,19 @@ class Supervisor:
         if self.lockstep:
             return "", abs(age) > half
         return "", self._used_stamp is not None and odom.stamp <= self._used_stamp
+
+    def _record_previous_tick(self) -> None:
+        """Wall clock: the previous tick's pair enters the data window with the state at its
+        own tick time interpolated between the odometry samples around it (more accurate than
+        the estimate carried forward at the time), if its tick started on time and the
+        odometry brackets it within one period; else it is kept out (``off_grid``)."""
+        if self._previous_tick is None:
+            return
+        tick_time, on_time = self._previous_tick
+        state = interpolated(self._history, tick_time, self.settings.sample_time)
+        trusted = on_time and state is not None
+        self.off_grid += not trusted
+        self.core.revise_pending(state, trusted)
 
     def _assess(self, result: StepResult) -> list[tuple[Health, str]]:
         if result.phase == Phase.RESYNC:

@@ -21,7 +21,27 @@ from typing import Any
 import numpy as np
 
 STATUS_NAME = "kideepc_ros: controller"
-"""``DiagnosticStatus.name`` of the controller's per-tick record."""
+"""``DiagnosticStatus.name`` of the per-tick record of the controller ``/controller``."""
+
+STATUS_PREFIX = STATUS_NAME.split(":")[0] + ": "
+"""``kideepc_ros: ``: what every controller's diagnostic status name starts with."""
+
+
+def status_name(fully_qualified_name: str) -> str:
+    """The diagnostic status name of the controller node ``fully_qualified_name``.
+
+    ``/diagnostics`` is global, so the name tells robots apart: ``/controller`` gives
+    :data:`STATUS_NAME` (``kideepc_ros: controller``) as before,
+    ``/robot1/controller`` gives ``kideepc_ros: robot1/controller``.
+    """
+    return STATUS_PREFIX + fully_qualified_name.strip("/")
+
+
+def status_node(name: str) -> str | None:
+    """The controller's fully qualified node name of a status name (None: not a controller's)."""
+    if not name.startswith(STATUS_PREFIX):
+        return None
+    return "/" + name[len(STATUS_PREFIX):]
 
 
 class Phase(str, enum.Enum):
@@ -146,11 +166,21 @@ COUNTERS = ("deadline_misses", "stamp_mismatches", "stale_odom", "off_grid")
 """Counters since start carried by every record; a run's value is the largest seen."""
 
 
-def records_from_statuses(arrays: Iterable[Any]) -> list[TickRecord]:
-    """The controller's records in decoded ``DiagnosticArray`` messages (rclpy or rosbags
-    objects alike; other statuses are ignored)."""
+def records_from_statuses(arrays: Iterable[Any], node: str | None = "/controller"
+                          ) -> list[TickRecord]:
+    """The records of controller ``node`` (fully qualified; None: every controller's) in
+    decoded ``DiagnosticArray`` messages (rclpy or rosbags objects alike; other statuses are
+    ignored). A bag of several namespaced robots holds one controller per namespace."""
     return [TickRecord.from_values([(kv.key, kv.value) for kv in status.values])
-            for array in arrays for status in array.status if status.name == STATUS_NAME]
+            for array in arrays for status in array.status
+            if (found := status_node(status.name)) is not None
+            and (node is None or found == node)]
+
+
+def controllers_in(arrays: Iterable[Any]) -> list[str]:
+    """The fully qualified names of the controllers whose records ``arrays`` hold."""
+    names = {status_node(status.name) for array in arrays for status in array.status}
+    return sorted(name for name in names if name is not None)
 
 
 @dataclass

@@ -23,8 +23,7 @@ from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.metrics import euclidean_errors
-from ..core.trace import TickRecord
-from ..nodes.messages import status_node
+from ..core.trace import TickRecord, status_node
 
 PROGRESS_PERIOD = 5.0
 """Wall seconds between two progress lines."""

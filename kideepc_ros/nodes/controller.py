@@ -19,7 +19,7 @@ Topics:
     ``geometry_msgs/Twist``, or ``TwistStamped`` with ``stamped_commands``),
     ``~/predicted_path`` and ``~/reference_path`` (out, ``nav_msgs/Path``, poses k = 0..N, only
     built while subscribed), ``/diagnostics`` (out, global, one status a tick named
-    :func:`.messages.status_name` of the node's fully qualified name, holding a
+    :func:`~kideepc_ros.core.trace.status_name` of the node's fully qualified name, holding a
     :class:`~kideepc_ros.core.trace.TickRecord`).
 """
 
@@ -39,6 +39,7 @@ from rclpy.parameter import Parameter
 from ..core.config import ControllerSettings
 from ..core.controller import StepResult
 from ..core.supervisor import OdomSample, Supervisor
+from ..core.trace import status_name
 from . import messages
 from .common import autostart, declare_settings, keep_use_sim_time, run_node
 from .path_cdr import PathPublisher
@@ -63,7 +64,7 @@ class ControllerNode(LifecycleNode):
             self.set_parameters([Parameter("use_sim_time", value=True)])
         keep_use_sim_time(self)
         self._step_ns = round(s.sample_time * 1e9)
-        self._status_name = messages.status_name(self.get_fully_qualified_name())
+        self._status_name = status_name(self.get_fully_qualified_name())
         self._stamped = s.stamped_commands
         self.supervisor: Supervisor | None = None
         self.ticks: WallTicks | LockstepTicks | None = None

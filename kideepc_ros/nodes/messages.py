@@ -13,31 +13,10 @@ from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 
-from ..core.trace import STATUS_NAME
-
 ODOM_FRAME = "odom"
 BASE_FRAME = "base_link"
 
 
-STATUS_PREFIX = STATUS_NAME.split(":")[0] + ": "
-"""``kideepc_ros: ``: what every controller's diagnostic status name starts with."""
-
-
-def status_name(fully_qualified_name: str) -> str:
-    """The diagnostic status name of the controller node ``fully_qualified_name``.
-
-    ``/diagnostics`` is global, so the name tells robots apart: ``/controller`` gives
-    :data:`~kideepc_ros.core.trace.STATUS_NAME` (``kideepc_ros: controller``) as before,
-    ``/robot1/controller`` gives ``kideepc_ros: robot1/controller``.
-    """
-    return STATUS_PREFIX + fully_qualified_name.strip("/")
-
-
-def status_node(name: str) -> str | None:
-    """The controller's fully qualified node name of a status name (None: not a controller's)."""
-    if not name.startswith(STATUS_PREFIX):
-        return None
-    return "/" + name[len(STATUS_PREFIX):]
 
 
 def time_msg(nanoseconds: int) -> TimeMsg:

@@ -39,7 +39,7 @@ def _from_topics(path: Path, topics: dict[str, tuple[str, int]]) -> Trace:
         if m.topic == ODOM:
             odom = m.msg
         elif m.topic == CMD_VEL:
-            command = m.msg
+            command = getattr(m.msg, "twist", m.msg)  # Twist or TwistStamped
         elif m.topic == REFERENCE_PATH and m.msg.poses and odom is not None:
             pose = m.msg.poses[0].pose.position
             position = odom.pose.pose.position
