@@ -11,6 +11,12 @@ controller:
     qp_solver: daqp
     # sliding: Hankel from the last T samples (Algorithm 1); fixed: offline data only. [string] unit: -; one of sliding|fixed
     hankel_update: sliding
+    # reduced: decision z in the rank-r basis of [H_u; H_x; 1'] (size independent of T; ours); full: alpha with T - L + 1 entries (the paper's (3c)). [string] unit: -; one of reduced|full
+    hankel_form: reduced
+    # rank r of the reduced form; 0: m L + n + 1 (n = 2 KiDeePC, 5 DeePC). [integer] unit: -; >= 0, <= 2000
+    hankel_rank: 0
+    # reduced form: slides of the data window between eigendecompositions of D D' (the metric follows every slide; 0: never). [integer] unit: samples; >= 0, <= 100000
+    basis_refresh: 100
     # controller period Ts. [double] unit: s; > 0.0, <= 1.0
     sample_time: 0.05
     # past window T_ini. [integer] unit: samples; >= 1, <= 50

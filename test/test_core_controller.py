@@ -126,3 +126,13 @@ def test_commands_are_clipped_and_finite():
     result = controller.step(plant.measure())
     assert np.all(np.isfinite(result.u))
     assert np.all(result.u >= settings.u_min) and np.all(result.u <= settings.u_max)
+
+
+def test_reduced_form_matches_the_full_form_in_closed_loop(kideepc_run):
+    # Noise-free data of exact rank m L + n + 1: the same optimisation problem (issue 10).
+    full = run_closed_loop(load_controller_settings(overrides={"hankel_form": "full"}),
+                           load_sim_settings(), 400)
+    reduced, exact = kideepc_run.metrics("kideepc"), full.metrics("kideepc")
+    assert reduced["solver_failures"] == exact["solver_failures"] == 0
+    assert abs(reduced["mean_error_m"] / exact["mean_error_m"] - 1.0) < 0.02
+    assert np.max(np.abs(kideepc_run.inputs - full.inputs)) < 0.05

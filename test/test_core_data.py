@@ -52,3 +52,28 @@ def test_pe_check_detects_a_poor_input():
 def test_multisine_refuses_an_order_it_cannot_reach():
     with pytest.raises(ValueError, match="harmonics"):
         multisine(40, np.zeros(2), np.ones(2), order=37)
+
+
+def test_hankel_basis_follows_the_sliding_window_incrementally():
+    from kideepc_ros.core.data import HankelBasis, SlidingWindow
+
+    rng = np.random.default_rng(3)
+    window = SlidingWindow(60, 2, 5)
+    for _ in range(60):
+        window.push(rng.normal(size=2), rng.normal(size=5))
+    basis = HankelBasis(8, 8, np.arange(3, 5), 20, refresh=0)
+    assert basis.update(window.inputs, window.states, window.count)[0]
+    first = basis.basis.copy()
+    for _ in range(25):
+        window.push(rng.normal(size=2), rng.normal(size=5))
+        assert not basis.update(window.inputs, window.states, window.count)[0]
+    d = basis.matrix(window.inputs, window.states)
+    assert d.shape == (4 * 8 + 1, 60 - 8 + 1)
+    np.testing.assert_allclose(basis.gram, d @ d.T, atol=1e-9)
+    np.testing.assert_allclose(basis.cross, d[:, 1:] @ d[:, :-1].T, atol=1e-9)
+    # The basis is held; the metric is (B' G B)^-1 of the current data.
+    np.testing.assert_array_equal(basis.basis, first)
+    np.testing.assert_allclose(basis.metric_inverse,
+                               np.linalg.inv(first.T @ d @ d.T @ first), rtol=1e-6,
+                               atol=1e-9)
+    assert basis.rebuilds == 1

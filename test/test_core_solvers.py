@@ -75,7 +75,7 @@ def test_other_qp_solvers_agree_with_daqp(qp_solver):
 
 
 def test_kideepc_hankel_only_on_velocities_and_inputs():
-    settings = load_controller_settings()
+    settings = load_controller_settings(overrides={"hankel_form": "full"})
     problem = build_problem(settings)
     columns = settings.data_length - settings.window + 1
     assert problem.n_w == columns
@@ -83,6 +83,23 @@ def test_kideepc_hankel_only_on_velocities_and_inputs():
     expected = (2 * 2 * settings.window * columns + 2 * settings.t_ini
                 + 2 * (settings.t_ini + 1) + 3 + 3 * settings.horizon)
     assert int(problem.p.numel()) == expected
+
+
+@pytest.mark.parametrize("method", ["kideepc", "deepc"])
+def test_reduced_problem_size_does_not_depend_on_the_data_length(method):
+    sizes = set()
+    for data_length in (150, 600, 2000):
+        settings = load_controller_settings(overrides={"method": method,
+                                                       "data_length": data_length})
+        problem = build_problem(settings)
+        rows = 4 * settings.window + 1 if method == "kideepc" else 7 * settings.window + 6
+        rank = 2 * settings.window + (2 if method == "kideepc" else 5) + 1
+        assert problem.n_w == rank
+        # p holds the basis (rows x r) and the metric factor (r x r), never the Hankel.
+        assert int(problem.p.numel()) >= rows * rank + rank * rank
+        sizes.add((problem.n_w, int(problem.p.numel()), int(problem.constraints.numel()),
+                   int(problem.residual.numel())))
+    assert len(sizes) == 1
 
 
 def test_problems_are_not_rebuilt_in_the_loop(monkeypatch):

@@ -54,6 +54,15 @@ class ControllerSettings:
     hankel_update: str = _spec("sliding", "-", "sliding: Hankel from the last T samples "
                                "(Algorithm 1); fixed: offline data only",
                                choices=("sliding", "fixed"))
+    hankel_form: str = _spec("reduced", "-", "reduced: decision z in the rank-r basis of "
+                             "[H_u; H_x; 1'] (size independent of T; ours); full: alpha with "
+                             "T - L + 1 entries (the paper's (3c))",
+                             choices=("reduced", "full"))
+    hankel_rank: int = _spec(0, "-", "rank r of the reduced form; 0: m L + n + 1 (n = 2 "
+                             "KiDeePC, 5 DeePC)", low=0, high=2000)
+    basis_refresh: int = _spec(100, "samples", "reduced form: slides of the data window "
+                               "between eigendecompositions of D D' (the metric follows every "
+                               "slide; 0: never)", low=0, high=100000)
     sample_time: float = _spec(0.05, "s", "controller period Ts", low=0.0, high=1.0,
                                low_open=True)
     t_ini: int = _spec(5, "samples", "past window T_ini", low=1, high=50)
@@ -206,6 +215,26 @@ def min_data_length(settings: ControllerSettings) -> int:
     return 3 * (settings.window + order) - 1
 
 
+def hankel_shape(settings: ControllerSettings) -> tuple[int, int]:
+    """(rows, columns) of the stacked data matrix ``[H_u; H_x; 1']`` of a Hankel method.
+
+    KiDeePC: H_u and H_xdyn of depth L, T - L + 1 columns; DeePC: H_u of depth L and the full
+    state of depth L + 1, T - L columns.
+    """
+    window = settings.window
+    if settings.method == "deepc":
+        return 2 * window + 5 * (window + 1) + 1, settings.data_length - window
+    return 4 * window + 1, settings.data_length - window + 1
+
+
+def reduced_rank(settings: ControllerSettings) -> int:
+    """Rank r of the reduced form: ``hankel_rank``, or ``m L + n + 1`` when it is 0."""
+    if settings.hankel_rank:
+        return settings.hankel_rank
+    order = 5 if settings.method == "deepc" else 2
+    return 2 * settings.window + order + 1
+
+
 def validate(settings: Any) -> Any:
     """Check every field of ``settings`` in place; return it. Raises :class:`ConfigError`."""
     for f in field_specs(type(settings)):
@@ -220,6 +249,14 @@ def validate(settings: Any) -> Any:
                 f"with t_ini={settings.t_ini}, horizon={settings.horizon} (persistency of "
                 f"excitation of order L + n needs T >= 3 (L + n) - 1); got "
                 f"{settings.data_length}")
+        if settings.method != "nmpc" and settings.hankel_form == "reduced":
+            rows, columns = hankel_shape(settings)
+            rank = reduced_rank(settings)
+            if rank > min(rows, columns):
+                raise ConfigError(
+                    f"parameter 'hankel_rank' = {rank} must be <= {min(rows, columns)} "
+                    f"(rows {rows}, columns {columns} of [H_u; H_x; 1'] for method "
+                    f"'{settings.method}')")
         for i in range(2):
             lo = settings.excitation_offset[i] - settings.excitation_amplitude[i]
             hi = settings.excitation_offset[i] + settings.excitation_amplitude[i]

@@ -196,7 +196,8 @@ class RecedingHorizonController:
         window = self.data  # frozen after collection when hankel_update is fixed
         reference_window = self._reference_at(np.arange(1, horizon + 1))
         data = StepData(window.inputs, window.states, self.recent.inputs,
-                        np.vstack([self.recent.states, state]), reference_window)
+                        np.vstack([self.recent.states, state]), reference_window,
+                        window.count)
         iterations = settings.gn_iterations if self._solved_once else settings.warmup_iterations
         solution = self.solver.solve(self._w, data, iterations)
         p = solution.parameters
@@ -221,8 +222,7 @@ class RecedingHorizonController:
             result.success = False
             result.fallback = True
             result.u = self._fallback_command()
-        if self.problem.shift_decision:
-            self._w = shift_plan(self._w, N_INPUT)
+        self._w = self.problem.warm_start(self._w)
         return result
 
     def _evaluate_plan(self, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray,

@@ -91,3 +91,152 @@ class SlidingWindow:
         other._x[:] = self._x
         other.count = self.count
         return other
+
+
+class HankelBasis:
+    """Low-rank basis of the stacked data matrix ``D = [H_u; H_x; 1']``, kept as T slides.
+
+    Column j of D stacks ``inputs[j : j + u_depth]``, ``states[j : j + x_depth, x_columns]``
+    (both sample-major, as :func:`hankel`) and a 1 (the affine row of (3f)); D has
+    ``T - max(u_depth, x_depth) + 1`` columns. Only its Gram matrix ``G = D D'``
+    (rows x rows) is stored. When the window slides by one sample, ``G`` gains the new
+    last column's outer product and loses the dropped first column's: O(rows^2), whatever T.
+
+    The basis ``B`` (rows x rank, orthonormal) is the leading eigenvectors of ``G``,
+    recomputed from scratch every ``refresh`` slides (an eigendecomposition, O(rows^3)) and
+    when it is first built; a rebuild of ``G`` from a window keeps it unless the metric
+    below would be singular.
+    Between refreshes ``B`` is held and only the metric ``M = B' G B`` follows the data, as
+    ``M^-1`` by two Sherman-Morrison updates a slide (O(rank^2)). With ``g = B z``::
+
+        min ||alpha||^2  s.t.  B' D alpha = z    equals    z' M^-1 z,
+
+    so ``z' M^-1 z`` is the exact min-norm ``||alpha||^2`` of the projected predictor for any
+    orthonormal B, and the usual ``g' (D D')^+ g`` when B spans the range of D.
+
+    Args:
+        u_depth: block rows of the input Hankel.
+        x_depth: block rows of the state Hankel.
+        x_columns: state components in the state Hankel.
+        rank: r, the number of basis vectors.
+        refresh: slides between eigendecompositions (0: only on a full rebuild).
+    """
+
+    def __init__(self, u_depth: int, x_depth: int, x_columns: np.ndarray, rank: int,
+                 refresh: int) -> None:
+        self.u_depth, self.x_depth = u_depth, x_depth
+        self.x_columns = np.asarray(x_columns)
+        self.rank, self.refresh = rank, refresh
+        self.rows: int | None = None
+        self.gram: np.ndarray | None = None
+        self.basis: np.ndarray | None = None
+        self.metric_inverse: np.ndarray | None = None
+        self.eigenvalues: np.ndarray | None = None
+        self.version = 0
+        """Incremented whenever ``basis`` changes (a refresh or rebuild)."""
+        self.rebuilds = 0
+        self._count: int | None = None
+        self.cross: np.ndarray | None = None
+        """``sum_j d_{j+1} d_j'`` over consecutive columns (for the warm start)."""
+        self._first: np.ndarray | None = None
+        self._last: np.ndarray | None = None
+        self._since_refresh = 0
+
+    def column(self, inputs: np.ndarray, states: np.ndarray, j: int) -> np.ndarray:
+        """Column j of D."""
+        return np.concatenate([inputs[j:j + self.u_depth].ravel(),
+                               states[j:j + self.x_depth][:, self.x_columns].ravel(), [1.0]])
+
+    def matrix(self, inputs: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """The whole D (rows x columns), O(T); used on a rebuild and in tests."""
+        columns = len(inputs) - max(self.u_depth, self.x_depth) + 1
+        hu = hankel(inputs[: self.u_depth + columns - 1], self.u_depth)
+        hx = hankel(states[: self.x_depth + columns - 1][:, self.x_columns], self.x_depth)
+        return np.vstack([hu, hx, np.ones((1, columns))])
+
+    def update(self, inputs: np.ndarray, states: np.ndarray, count: int | None,
+               warm: np.ndarray | None = None) -> tuple[bool, np.ndarray | None]:
+        """Follow the window.
+
+        Args:
+            inputs, states: the data window (T, m) and (T, n), oldest first.
+            count: pushes since the window was created (:attr:`SlidingWindow.count`).
+                One more than at the last call: incremental update; equal: nothing to do;
+                otherwise (or None) D is rebuilt from the window, O(T).
+            warm: a decision ``z`` of the previous data (or None).
+
+        Returns:
+            (the basis changed, ``warm`` carried over to the current data). After a slide
+            it is the full form's warm start: the previous min-norm
+            ``alpha = D' B M^-1 z`` applied to the slid Hankel, ``g = D_new alpha``,
+            projected on the basis; after a basis change without a slide, ``B' B_old z``.
+        """
+        if count is not None and count == self._count:
+            return False, warm
+        if count is not None and self._count is not None and count == self._count + 1:
+            self._count = count
+            shifted = self._slide(inputs, states, warm)
+            self._since_refresh += 1
+            changed = bool(self.refresh) and self._since_refresh >= self.refresh
+            if changed:
+                self._diagonalise()
+            return changed, None if shifted is None else self.basis.T @ shifted
+        self._count = count
+        old = self.basis
+        changed = self._rebuild(inputs, states)
+        if warm is not None and changed and old is not None and old.shape == self.basis.shape:
+            warm = self.basis.T @ (old @ warm)
+        return changed, warm
+
+    def _rebuild(self, inputs: np.ndarray, states: np.ndarray) -> bool:
+        d = self.matrix(inputs, states)
+        self.rows = d.shape[0]
+        self.gram = d @ d.T
+        self.cross = d[:, 1:] @ d[:, :-1].T
+        self._first, self._last = d[:, 0].copy(), d[:, -1].copy()
+        self.rebuilds += 1
+        if self.basis is not None and self.basis.shape[0] == self.rows:
+            # Keep the basis (a warm start expressed in it stays valid); only the metric
+            # follows the data, as between refreshes.
+            metric = self.basis.T @ self.gram @ self.basis
+            values = np.linalg.eigvalsh(metric)
+            if values[0] > 1e-12 * max(values[-1], 1.0):
+                self.metric_inverse = np.linalg.inv(metric)
+                return False
+        self._diagonalise()
+        return True
+
+    def _diagonalise(self) -> None:
+        values, vectors = np.linalg.eigh(self.gram)
+        order = np.argsort(values)[::-1][: self.rank]
+        self.eigenvalues = values[order]
+        self.basis = np.ascontiguousarray(vectors[:, order])
+        floor = max(self.eigenvalues[0], 1.0) * 1e-12
+        self.metric_inverse = np.diag(1.0 / np.maximum(self.eigenvalues, floor))
+        self._since_refresh = 0
+        self.version += 1
+
+    def _slide(self, inputs: np.ndarray, states: np.ndarray,
+               warm: np.ndarray | None) -> np.ndarray | None:
+        """Drop the first column, append the new one; return ``D_new alpha(warm)``."""
+        columns = len(inputs) - max(self.u_depth, self.x_depth) + 1
+        new = self.column(inputs, states, columns - 1)
+        old, last = self._first, self._last
+        second = self.column(inputs, states, 0)
+        shifted = None
+        if warm is not None:
+            # D_new D_old' = cross + new last', applied to B M^-1 warm.
+            y = self.basis @ (self.metric_inverse @ warm)
+            shifted = self.cross @ y + new * float(last @ y)
+        self.gram += np.outer(new, new) - np.outer(old, old)
+        self.cross += np.outer(new, last) - np.outer(second, old)
+        self._first, self._last = second, new
+        minv = self.metric_inverse
+        for b, sign in ((self.basis.T @ new, 1.0), (self.basis.T @ old, -1.0)):
+            mb = minv @ b
+            denominator = 1.0 + sign * float(b @ mb)
+            if denominator <= 1e-12:  # the metric would lose definiteness: start afresh
+                self._diagonalise()
+                break
+            minv -= (sign / denominator) * np.outer(mb, mb)
+        return shifted

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .config import ControllerSettings
-from .data import hankel
+from .config import ControllerSettings, reduced_rank
+from .data import HankelBasis, hankel
 from .model import (
     N_DYN,
     N_INPUT,
@@ -54,6 +54,9 @@ class StepData:
         past_inputs: u_{t-T_ini..t-1}, shape (T_ini, 2).
         past_states: x_{t-T_ini..t}, shape (T_ini + 1, 5); the last row is the measurement.
         reference: x_kin^ref for k = 1..N, shape (N, 3).
+        window_count: pushes into the data window so far (``SlidingWindow.count``), or None.
+            The reduced form uses it to follow the window incrementally (one more than last
+            step: a slide); None makes it rebuild from the window, O(T).
     """
 
     hankel_inputs: np.ndarray
@@ -61,6 +64,7 @@ class StepData:
     past_inputs: np.ndarray
     past_states: np.ndarray
     reference: np.ndarray
+    window_count: int | None = None
 
 
 @dataclass
@@ -95,6 +99,7 @@ class Problem:
     pack: object
     initial_guess: np.ndarray
     shift_decision: bool = False
+    lifted: ReducedStructure | None = None
 
     @property
     def n_w(self) -> int:
@@ -104,6 +109,27 @@ class Problem:
     def parameters(self, data: StepData) -> np.ndarray:
         """The parameter vector ``p`` for one step."""
         return self.pack(data)
+
+    def parameters_and_start(self, data: StepData,
+                             w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``p`` for one step and the previous step's ``w0`` carried over to it.
+
+        The identity on ``w0`` except in the reduced form, where the data basis and the
+        Hankel slide under the decision (see :meth:`ReducedStructure.prepare`).
+        """
+        if self.lifted is None:
+            return self.pack(data), w0
+        w0 = self.lifted.prepare(data, w0)
+        return self.lifted.assemble(), w0
+
+    def warm_start(self, w: np.ndarray) -> np.ndarray:
+        """The next step's warm start from this step's solution ``w``: the input sequence
+        shifted one step (NMPC); ``w`` itself for the Hankel forms, whose window shifts the
+        prediction (H_{t+1} alpha = rows 1.. of H_t alpha; reduced form: at the next
+        :meth:`parameters_and_start`)."""
+        if self.shift_decision:
+            return np.concatenate([w[N_INPUT:], w[-N_INPUT:]])
+        return w
 
 
 def _weights(settings: ControllerSettings) -> tuple[np.ndarray, np.ndarray]:
@@ -239,6 +265,210 @@ def build_deepc(settings: ControllerSettings) -> Problem:
                    np.full(columns, 1.0 / columns))
 
 
+@dataclass
+class ReducedStructure:
+    """How a reduced Hankel problem is assembled from its rank-r basis (see module docstring).
+
+    The prediction is ``g = B z`` (rows of ``D = [H_u; H_x; 1']``). The residual is
+    ``[r_nl(g[nl_rows], p_nl); lin_weights * (g[lin_rows] - lin_offset);
+    sqrt(lambda_alpha) W z]`` with ``W' W = M^-1`` (:class:`~kideepc_ros.core.data.HankelBasis`)
+    and the constraints are ``g[con_rows] - con_offset`` in static bounds. The per-step
+    values (``p_nl``, ``lin_offset``, ``con_offset``) are filled by :meth:`prepare`; the
+    symbolic problem reads them, with ``B`` and ``W``, from ``p``.
+
+    Attributes:
+        basis: the data basis, updated as the window slides.
+        rank: r.
+        lambda_alpha: weight of ``||alpha||^2 = z' M^-1 z``.
+        nl: CasADi Function ``(g[nl_rows], p_nl) -> (r_nl, d r_nl / d g[nl_rows])`` (dense),
+            or None when the residual is affine in g (DeePC).
+        nl_rows, lin_rows, con_rows: row indices into g.
+        lin_weights: weights of the affine residual rows.
+        fill: ``StepData -> (p_nl, lin_offset, con_offset)``.
+    """
+
+    basis: HankelBasis
+    rank: int
+    lambda_alpha: float
+    nl: ca.Function | None
+    nl_rows: np.ndarray
+    lin_rows: np.ndarray
+    lin_weights: np.ndarray
+    con_rows: np.ndarray
+    fill: object
+    p_nl: np.ndarray | None = None
+    lin_offset: np.ndarray | None = None
+    con_offset: np.ndarray | None = None
+
+    def prepare(self, data: StepData, warm: np.ndarray | None = None) -> np.ndarray | None:
+        """Follow the data window and fill this step's values.
+
+        Returns ``warm`` (the previous step's decision) carried over to the current data:
+        time-shifted as the full form's ``H_{t+1} alpha`` after a slide of the window
+        (:meth:`HankelBasis.update`), re-expressed after a basis change.
+        """
+        _, warm = self.basis.update(data.hankel_inputs, data.hankel_states,
+                                    data.window_count, warm)
+        self.p_nl, self.lin_offset, self.con_offset = self.fill(data)
+        return warm
+
+    def weight_factor(self) -> np.ndarray:
+        """``W`` with ``W' W = M^-1`` (upper triangular)."""
+        return np.linalg.cholesky(self.basis.metric_inverse).T
+
+    def assemble(self) -> np.ndarray:
+        """The parameter vector ``p = [vec B, vec W, p_nl, lin_offset, con_offset]``."""
+        return np.concatenate([self.basis.basis.ravel(order="F"),
+                               self.weight_factor().ravel(order="F"), self.p_nl,
+                               self.lin_offset, self.con_offset])
+
+    def pack(self, data: StepData) -> np.ndarray:
+        """:meth:`prepare` then :meth:`assemble`."""
+        self.prepare(data)
+        return self.assemble()
+
+
+def _reduced_problem(name: str, settings: ControllerSettings, structure: ReducedStructure,
+                     n_rows: int, lbg: np.ndarray, ubg: np.ndarray, n_p_nl: int,
+                     plan_outputs) -> Problem:
+    """The symbolic problem of a :class:`ReducedStructure` (for IPOPT, the plan, checks)."""
+    rank = structure.rank
+    z = ca.MX.sym("z", rank)
+    p_b = ca.MX.sym("B", n_rows, rank)
+    p_w = ca.MX.sym("W", rank, rank)
+    p_nl = ca.MX.sym("p_nl", n_p_nl)
+    p_lin = ca.MX.sym("lin_offset", structure.lin_rows.size)
+    p_con = ca.MX.sym("con_offset", structure.con_rows.size)
+    p = ca.vertcat(ca.vec(p_b), ca.vec(p_w), p_nl, p_lin, p_con)
+    g = ca.mtimes(p_b, z)
+    parts = []
+    if structure.nl is not None:
+        parts.append(structure.nl(g[structure.nl_rows.tolist()], p_nl)[0])
+    parts.append(structure.lin_weights * (g[structure.lin_rows.tolist()] - p_lin))
+    parts.append(np.sqrt(settings.lambda_alpha) * ca.mtimes(p_w, z))
+    residual = ca.vertcat(*parts)
+    constraints = g[structure.con_rows.tolist()] - p_con
+    u_seq, x_dyn, poses, slack = plan_outputs(g, p_nl, p_lin)
+    plan = ca.Function("plan", [z, p], [u_seq, x_dyn, poses, ca.norm_2(slack)],
+                       ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
+    return Problem(name, z, p, residual, constraints, lbg, ubg, np.full(rank, -np.inf),
+                   np.full(rank, np.inf), plan, structure.pack, np.zeros(rank),
+                   lifted=structure)
+
+
+def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
+    """KiDeePC in the reduced form: decision ``z`` (r), prediction ``g = B z``.
+
+    Rows of g: ``u`` (L samples x 2), ``x_dyn`` (L x 2), 1. Everything of (3a)-(3h) is
+    written in g's rows as in :func:`build_kideepc`: ``u_k`` (k = 0..N-1) and ``x_dyn,k``
+    (k = 1..N-1) are future rows, ``x_dyn,0`` is the measurement (3b), poses come from the
+    unicycle model (3d), the slack sits on the initial-window state rows, (3e) pins the
+    initial-window input rows, (3f) pins the last row to 1, (3g) bounds future rows.
+    """
+    n_ini, horizon, window = settings.t_ini, settings.horizon, settings.window
+    rank = reduced_rank(settings)
+    sqrt_q, sqrt_r = _weights(settings)
+    n_rows = 4 * window + 1
+    x0 = 2 * window
+    u_ini = np.arange(0, N_INPUT * n_ini)
+    u_future = np.arange(N_INPUT * n_ini, N_INPUT * window)
+    x_ini = np.arange(x0, x0 + N_DYN * (n_ini + 1))
+    x_future = np.arange(x0 + N_DYN * (n_ini + 1), x0 + N_DYN * window)
+    one = np.array([n_rows - 1])
+
+    xf = ca.MX.sym("x_future", x_future.size)
+    p_nl = ca.MX.sym("p_nl", N_DYN + N_KIN + N_KIN * horizon)
+    x_dyn0, pose0 = p_nl[:N_DYN], p_nl[N_DYN:N_DYN + N_KIN]
+    ref = ca.reshape(p_nl[N_DYN + N_KIN:], N_KIN, horizon)
+    x_dyn = ca.horzcat(x_dyn0, ca.reshape(xf, N_DYN, horizon - 1))
+    poses = rollout_kinematics(pose0, x_dyn, settings.sample_time)
+    r_nl = ca.vec(ca.diag(sqrt_q) @ (poses - ref))
+    nl = ca.Function("pose_residual", [xf, p_nl], [r_nl, ca.densify(ca.jacobian(r_nl, xf))])
+
+    lin_rows = np.concatenate([u_future, x_ini])
+    lin_weights = np.concatenate([np.tile(sqrt_r, horizon),
+                                  np.full(x_ini.size, np.sqrt(settings.lambda_sigma))])
+    con_rows = np.concatenate([u_ini, one, u_future, x_future])
+    lbg, ubg = _stack_bounds(
+        (np.zeros(u_ini.size + 1), np.zeros(u_ini.size + 1)),
+        _bound_rows(settings.u_min, settings.u_max, horizon),
+        _bound_rows(settings.x_dyn_min, settings.x_dyn_max, horizon - 1),
+    )
+    zeros_lin, zeros_con = np.zeros(u_future.size), np.zeros(u_future.size + x_future.size)
+
+    def fill(data: StepData):
+        measured = data.past_states[-1]
+        return (np.concatenate([measured[N_KIN:], measured[:N_KIN], data.reference.ravel()]),
+                np.concatenate([zeros_lin, data.past_states[:, N_KIN:].ravel()]),
+                np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
+
+    basis = HankelBasis(window, window, np.arange(N_KIN, N_STATE), rank,
+                        settings.basis_refresh)
+    structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl.expand(), x_future,
+                                 lin_rows, lin_weights, con_rows, fill)
+
+    def plan_outputs(g, p_nl_sym, p_lin):
+        x_dyn_plan = ca.horzcat(p_nl_sym[:N_DYN],
+                                ca.reshape(g[x_future.tolist()], N_DYN, horizon - 1))
+        pose0_sym = p_nl_sym[N_DYN:N_DYN + N_KIN]
+        poses_plan = rollout_kinematics(pose0_sym, x_dyn_plan, settings.sample_time)
+        slack = g[x_ini.tolist()] - p_lin[u_future.size:]
+        return (ca.reshape(g[u_future.tolist()], N_INPUT, horizon), x_dyn_plan,
+                ca.horzcat(pose0_sym, poses_plan), slack)
+
+    return _reduced_problem("kideepc", settings, structure, n_rows, lbg, ubg,
+                            int(p_nl.numel()), plan_outputs)
+
+
+def build_deepc_reduced(settings: ControllerSettings) -> Problem:
+    """Conventional DeePC in the reduced form: rows of g are ``u`` (L x 2), the full state
+    (L + 1 samples x 5) and 1. The residual is affine in g, so the problem is a QP in z."""
+    n_ini, horizon, window = settings.t_ini, settings.horizon, settings.window
+    rank = reduced_rank(settings)
+    sqrt_q, sqrt_r = _weights(settings)
+    n_rows = 2 * window + N_STATE * (window + 1) + 1
+    y0 = 2 * window
+    u_ini = np.arange(0, N_INPUT * n_ini)
+    u_future = np.arange(N_INPUT * n_ini, N_INPUT * window)
+    y_ini = np.arange(y0, y0 + N_STATE * (n_ini + 1))
+    future = y0 + N_STATE * (n_ini + 1) + N_STATE * np.arange(horizon)[:, None]  # k = 1..N
+    pose_rows = (future + np.arange(N_KIN)).ravel()
+    dyn_rows = (future[: horizon - 1] + np.arange(N_KIN, N_STATE)).ravel()
+    one = np.array([n_rows - 1])
+    lin_rows = np.concatenate([pose_rows, u_future, y_ini])
+    lin_weights = np.concatenate([np.tile(sqrt_q, horizon), np.tile(sqrt_r, horizon),
+                                  np.full(y_ini.size, np.sqrt(settings.lambda_sigma))])
+    con_rows = np.concatenate([u_ini, one, u_future, dyn_rows])
+    lbg, ubg = _stack_bounds(
+        (np.zeros(u_ini.size + 1), np.zeros(u_ini.size + 1)),
+        _bound_rows(settings.u_min, settings.u_max, horizon),
+        _bound_rows(settings.x_dyn_min, settings.x_dyn_max, horizon - 1),
+    )
+    zeros_u, zeros_con = np.zeros(u_future.size), np.zeros(u_future.size + dyn_rows.size)
+
+    def fill(data: StepData):
+        return (np.zeros(0),
+                np.concatenate([data.reference.ravel(), zeros_u, data.past_states.ravel()]),
+                np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
+
+    basis = HankelBasis(window, window + 1, np.arange(N_STATE), rank, settings.basis_refresh)
+    structure = ReducedStructure(basis, rank, settings.lambda_alpha, None, np.zeros(0, int),
+                                 lin_rows, lin_weights, con_rows, fill)
+    n_pose = pose_rows.size + u_future.size
+    y_future_rows = np.arange(future[0, 0], future[0, 0] + N_STATE * horizon)
+
+    def plan_outputs(g, p_nl_sym, p_lin):
+        y_ini_measured = p_lin[n_pose:]
+        y_future = ca.reshape(g[y_future_rows.tolist()], N_STATE, horizon)
+        x_dyn_plan = ca.horzcat(y_ini_measured[-N_DYN:], y_future[N_KIN:, : horizon - 1])
+        poses_plan = ca.horzcat(y_ini_measured[-N_STATE:-N_DYN], y_future[:N_KIN, :])
+        slack = g[y_ini.tolist()] - y_ini_measured
+        return (ca.reshape(g[u_future.tolist()], N_INPUT, horizon), x_dyn_plan, poses_plan,
+                slack)
+
+    return _reduced_problem("deepc", settings, structure, n_rows, lbg, ubg, 0, plan_outputs)
+
+
 def build_nmpc(settings: ControllerSettings) -> Problem:
     """Model-based NMPC with the true plant model: the bound no data-driven method beats.
 
@@ -277,6 +507,11 @@ def build_nmpc(settings: ControllerSettings) -> Problem:
 BUILDERS = {"kideepc": build_kideepc, "deepc": build_deepc, "nmpc": build_nmpc}
 
 
+REDUCED_BUILDERS = {"kideepc": build_kideepc_reduced, "deepc": build_deepc_reduced}
+
+
 def build_problem(settings: ControllerSettings) -> Problem:
-    """The problem of ``settings.method``, built once."""
+    """The problem of ``settings.method`` (in ``settings.hankel_form``), built once."""
+    if settings.hankel_form == "reduced" and settings.method in REDUCED_BUILDERS:
+        return REDUCED_BUILDERS[settings.method](settings)
     return BUILDERS[settings.method](settings)

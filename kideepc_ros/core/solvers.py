@@ -12,6 +12,10 @@ Both return a :class:`SolveResult` and never raise on a numerical failure: it is
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import os
+import sys
 import time
 from dataclasses import dataclass
 
@@ -50,6 +54,56 @@ _QP_OPTIONS = {
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7,
                       "max_iter": 20000, "polish": True}},
 }
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence C-level stdout (qpOASES prints its licence banner when it is created)."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no real stdout (e.g. captured): nothing to silence
+        yield
+        return
+    with open(os.devnull, "w") as devnull:
+        os.dup2(devnull.fileno(), 1)
+        try:
+            yield
+        finally:
+            _flush_c_stdout()  # C stdio buffers a pipe: flush into /dev/null, not later
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+def _flush_c_stdout() -> None:
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # pragma: no cover - no libc symbol table
+        pass
+
+
+def _make_conic(qp_solver: str, structure: dict) -> tuple[ca.Function, BufferedFunction]:
+    """The QP Function and its in-place buffer, built with C stdout silenced."""
+    options = {"error_on_fail": False, **_QP_OPTIONS[qp_solver]}
+    with _quiet_stdout():
+        function = ca.conic("qp", qp_solver, structure, options)
+        buffered = BufferedFunction(function)
+    return function, buffered
+
+
+class _QuietFirstCall:
+    """Runs a buffered QP, silencing C stdout on the first call (qpOASES prints its
+    licence banner when its first QP is initialised, not when it is constructed)."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.pending = quiet
+
+    def __call__(self, qp: BufferedFunction) -> int:
+        if not self.pending:
+            return qp()
+        self.pending = False
+        with _quiet_stdout():
+            return qp()
 
 
 class BufferedFunction:
@@ -111,9 +165,8 @@ class RtiSolver:
         self._linearise = BufferedFunction(linearise.expand())
         qp_structure = {"h": ca.Sparsity.dense(self.n_w, self.n_w),
                         "a": ca.Sparsity.dense(self.n_g, self.n_w)}
-        options = {"error_on_fail": False, **_QP_OPTIONS[qp_solver]}
-        self._qp_function = ca.conic("qp", qp_solver, qp_structure, options)
-        self._qp = BufferedFunction(self._qp_function)
+        self._qp_function, self._qp = _make_conic(qp_solver, qp_structure)
+        self._run_qp = _QuietFirstCall(qp_solver == "qpoases")
         names = self._qp_function.name_in()
         self._qp_in = {name: names.index(name) for name in names}
         self._qp_x = self._qp_function.name_out().index("x")
@@ -124,7 +177,7 @@ class RtiSolver:
     def solve(self, w0: np.ndarray, data: StepData, iterations: int = 1) -> SolveResult:
         """Take ``iterations`` Gauss-Newton steps from ``w0`` on this step's ``data``."""
         problem = self.problem
-        p = problem.parameters(data)
+        p, w0 = problem.parameters_and_start(data, w0)
         lin, qp = self._linearise, self._qp
         w = np.array(w0, dtype=float)
         lin.inputs[1][:] = p
@@ -143,7 +196,7 @@ class RtiSolver:
             qp.inputs[self._qp_in["lbx"]][:] = problem.lbw - w
             qp.inputs[self._qp_in["ubx"]][:] = problem.ubw - w
             qp_start = time.perf_counter()
-            code = qp()
+            code = self._run_qp(qp)
             qp_elapsed += time.perf_counter() - qp_start
             stats = qp.stats()
             elapsed += time.perf_counter() - start
@@ -155,6 +208,98 @@ class RtiSolver:
                 break
             w = w + step
         return SolveResult(w, success, status, iterations, elapsed, p, qp_elapsed)
+
+
+class ReducedRtiSolver:
+    """Gauss-Newton real-time iteration on a reduced Hankel problem, in numpy.
+
+    Same iteration as :class:`RtiSolver`, but the products with the basis are formed by
+    BLAS instead of an expanded CasADi graph: with ``g = B z`` the Jacobian of the affine
+    residual rows is ``W_lin B[lin_rows]`` and that of the constraints ``B[con_rows]``, both
+    fixed until the basis is refreshed, so their Gauss-Newton Hessian ``B_lin' B_lin`` is
+    formed once per refresh. Each iteration evaluates only the kinematic residual (3d) and
+    its Jacobian in the future velocities (a small CasADi Function, 3N x 2(N-1)) and forms
+    ``J B[nl_rows]``. Nothing here depends on T.
+
+    Args:
+        problem: a reduced problem (``problem.lifted`` set).
+        qp_solver: CasADi conic plugin name.
+    """
+
+    def __init__(self, problem: Problem, qp_solver: str = "daqp") -> None:
+        self.problem = problem
+        lifted = problem.lifted
+        self._lifted = lifted
+        rank, n_con = lifted.rank, lifted.con_rows.size
+        self._nl = BufferedFunction(lifted.nl) if lifted.nl is not None else None
+        self._n_nl = int(lifted.nl.nnz_out(0)) if lifted.nl is not None else 0
+        qp_structure = {"h": ca.Sparsity.dense(rank, rank),
+                        "a": ca.Sparsity.dense(n_con, rank)}
+        self._qp_function, self._qp = _make_conic(qp_solver, qp_structure)
+        self._run_qp = _QuietFirstCall(qp_solver == "qpoases")
+        names = self._qp_function.name_in()
+        self._qp_in = {name: names.index(name) for name in names}
+        self._qp_x = self._qp_function.name_out().index("x")
+        self._qp.inputs[self._qp_in["lbx"]][:] = -np.inf
+        self._qp.inputs[self._qp_in["ubx"]][:] = np.inf
+        self._version = -1
+        self._scaled_offset = np.zeros(lifted.lin_rows.size)
+        self.name = f"rti/{qp_solver}"
+
+    def _use_basis(self) -> None:
+        lifted = self._lifted
+        basis = lifted.basis.basis
+        self._b_nl = np.ascontiguousarray(basis[lifted.nl_rows])
+        self._b_lin = basis[lifted.lin_rows] * lifted.lin_weights[:, None]
+        self._h_lin = self._b_lin.T @ self._b_lin
+        self._b_con = basis[lifted.con_rows]
+        self._qp.inputs[self._qp_in["a"]][:] = self._b_con.ravel(order="F")
+        self._version = lifted.basis.version
+
+    def solve(self, w0: np.ndarray, data: StepData, iterations: int = 1) -> SolveResult:
+        """Take ``iterations`` Gauss-Newton steps from ``w0`` on this step's ``data``."""
+        lifted, qp, nl = self._lifted, self._qp, self._nl
+        w = np.array(lifted.prepare(data, w0), dtype=float)
+        if lifted.basis.version != self._version:
+            self._use_basis()
+        problem = self.problem
+        np.multiply(lifted.lin_weights, lifted.lin_offset, out=self._scaled_offset)
+        regulariser = lifted.lambda_alpha * lifted.basis.metric_inverse
+        h_in, g_in = qp.inputs[self._qp_in["h"]], qp.inputs[self._qp_in["g"]]
+        lba, uba = qp.inputs[self._qp_in["lba"]], qp.inputs[self._qp_in["uba"]]
+        elapsed = qp_elapsed = 0.0
+        success, status = True, "no QP"
+        for _ in range(iterations):
+            start = time.perf_counter()
+            r_lin = self._b_lin @ w - self._scaled_offset
+            hessian = self._h_lin + regulariser
+            gradient = self._b_lin.T @ r_lin + regulariser @ w
+            if nl is not None:
+                nl.inputs[0][:] = self._b_nl @ w
+                nl.inputs[1][:] = lifted.p_nl
+                nl()
+                jacobian = nl.outputs[1].reshape(-1, self._n_nl).T @ self._b_nl
+                hessian += jacobian.T @ jacobian
+                gradient += jacobian.T @ nl.outputs[0]
+            h_in[:] = hessian.ravel()
+            g_in[:] = gradient
+            constraint = self._b_con @ w - lifted.con_offset
+            np.subtract(problem.lbg, constraint, out=lba)
+            np.subtract(problem.ubg, constraint, out=uba)
+            qp_start = time.perf_counter()
+            code = self._run_qp(qp)
+            qp_elapsed += time.perf_counter() - qp_start
+            stats = qp.stats()
+            elapsed += time.perf_counter() - start
+            step = qp.outputs[self._qp_x]
+            status = str(stats.get("return_status", code))
+            success = (code == 0 and bool(stats.get("success", False))
+                       and bool(np.all(np.isfinite(step))))
+            if not success:
+                break
+            w = w + step
+        return SolveResult(w, success, status, iterations, elapsed, lifted.assemble(),
+                           qp_elapsed)
 
 
 class IpoptSolver:
@@ -192,7 +337,7 @@ class IpoptSolver:
     def solve(self, w0: np.ndarray, data: StepData, iterations: int = 1) -> SolveResult:
         """Solve to convergence from ``w0`` (``iterations`` is ignored)."""
         problem = self.problem
-        p = problem.parameters(data)
+        p, w0 = problem.parameters_and_start(data, w0)
         kwargs = {"x0": w0, "p": p, **self._bounds}
         if self._lam_g is not None:
             kwargs["lam_g0"] = self._lam_g
@@ -212,6 +357,8 @@ def build_solver(problem: Problem, solver: str, qp_solver: str = "daqp",
                  max_iterations: int = 100, max_solve_time: float = 0.04):
     """The solver named by the ``solver`` parameter (``rti`` or ``ipopt``)."""
     if solver == "rti":
+        if problem.lifted is not None:
+            return ReducedRtiSolver(problem, qp_solver)
         return RtiSolver(problem, qp_solver)
     if solver == "ipopt":
         return IpoptSolver(problem, max_iterations, max_solve_time)
