@@ -13,10 +13,14 @@ controller:
     hankel_update: sliding
     # reduced: decision z in the rank-r basis of [H_u; H_x; 1'] (size independent of T; ours); full: alpha with T - L + 1 entries (the paper's (3c)). [string] unit: -; one of reduced|full
     hankel_form: reduced
-    # rank r of the reduced form; 0: m L + n + 1 (n = 2 KiDeePC, 5 DeePC). [integer] unit: -; >= 0, <= 2000
+    # rank r of the reduced form; 0: m L + n + 1 for KiDeePC (n = 2, exact), 1.3 (m L + n + 1) for DeePC (n = 5, measured). [integer] unit: -; >= 0, <= 2000
     hankel_rank: 0
     # reduced form: slides of the data window between eigendecompositions of D D' (the metric follows every slide; 0: never). [integer] unit: samples; >= 0, <= 100000
     basis_refresh: 100
+    # reduced form: a refresh replaces the basis only if the window's eigenvalues have the gap lambda_r >= basis_gap lambda_(r+1) (weakly exciting noisy data keeps the old basis; 0: always). [double] unit: -; >= 0.0
+    basis_gap: 100.0
+    # reduced form: on: one subspace-iteration step of the basis every slide; auto: on for DeePC (its pose rows drift with the robot), off for KiDeePC (LTI: the behaviour's subspace does not move). [string] unit: -; one of auto|on|off
+    basis_tracking: auto
     # controller period Ts. [double] unit: s; > 0.0, <= 1.0
     sample_time: 0.05
     # past window T_ini. [integer] unit: samples; >= 1, <= 50
@@ -31,8 +35,8 @@ controller:
     r_weights: [1.0, 1.0]
     # regularisation of alpha. [double] unit: -; > 0.0
     lambda_alpha: 1.0e-6
-    # penalty of the slack sigma. [double] unit: -; > 0.0
-    lambda_sigma: 1.0e+6
+    # penalty of the slack sigma (ours; the paper's 1e6 makes the initial window fit measurement noise exactly). [double] unit: -; > 0.0
+    lambda_sigma: 100.0
     # lower input bound (u_v, u_omega). [double[]] unit: -
     u_min: [-1.0, -1.0]
     # upper input bound (u_v, u_omega). [double[]] unit: -

@@ -58,11 +58,20 @@ class ControllerSettings:
                              "[H_u; H_x; 1'] (size independent of T; ours); full: alpha with "
                              "T - L + 1 entries (the paper's (3c))",
                              choices=("reduced", "full"))
-    hankel_rank: int = _spec(0, "-", "rank r of the reduced form; 0: m L + n + 1 (n = 2 "
-                             "KiDeePC, 5 DeePC)", low=0, high=2000)
+    hankel_rank: int = _spec(0, "-", "rank r of the reduced form; 0: m L + n + 1 for KiDeePC "
+                             "(n = 2, exact), 1.3 (m L + n + 1) for DeePC (n = 5, measured)",
+                             low=0, high=2000)
     basis_refresh: int = _spec(100, "samples", "reduced form: slides of the data window "
                                "between eigendecompositions of D D' (the metric follows every "
                                "slide; 0: never)", low=0, high=100000)
+    basis_gap: float = _spec(100.0, "-", "reduced form: a refresh replaces the basis only "
+                             "if the window's eigenvalues have the gap lambda_r >= basis_gap "
+                             "lambda_(r+1) (weakly exciting noisy data keeps the old basis; "
+                             "0: always)", low=0.0)
+    basis_tracking: str = _spec("auto", "-", "reduced form: on: one subspace-iteration step "
+                                "of the basis every slide; auto: on for DeePC (its pose rows "
+                                "drift with the robot), off for KiDeePC (LTI: the behaviour's "
+                                "subspace does not move)", choices=("auto", "on", "off"))
     sample_time: float = _spec(0.05, "s", "controller period Ts", low=0.0, high=1.0,
                                low_open=True)
     t_ini: int = _spec(5, "samples", "past window T_ini", low=1, high=50)
@@ -74,8 +83,9 @@ class ControllerSettings:
     r_weights: list = _spec([1.0, 1.0], "-", "diag(R) on (u_v, u_omega)", low=0.0, length=2,
                             low_open=True)
     lambda_alpha: float = _spec(1.0e-6, "-", "regularisation of alpha", low=0.0, low_open=True)
-    lambda_sigma: float = _spec(1.0e6, "-", "penalty of the slack sigma", low=0.0,
-                                low_open=True)
+    lambda_sigma: float = _spec(100.0, "-", "penalty of the slack sigma (ours; the paper's "
+                                "1e6 makes the initial window fit measurement noise exactly)",
+                                low=0.0, low_open=True)
     u_min: list = _spec([-1.0, -1.0], "-", "lower input bound (u_v, u_omega)", length=2)
     u_max: list = _spec([1.0, 1.0], "-", "upper input bound (u_v, u_omega)", length=2)
     x_dyn_min: list = _spec([0.0, -1.0], "m/s, rad/s", "lower bound on (v, omega)", length=2)
@@ -228,11 +238,20 @@ def hankel_shape(settings: ControllerSettings) -> tuple[int, int]:
 
 
 def reduced_rank(settings: ControllerSettings) -> int:
-    """Rank r of the reduced form: ``hankel_rank``, or ``m L + n + 1`` when it is 0."""
+    """Rank r of the reduced form: ``hankel_rank``, or by default (``hankel_rank: 0``):
+
+    - KiDeePC: ``m L + n + 1`` (n = 2): the exact rank of ``[H_u; H_xdyn; 1']`` for the LTI
+      velocity dynamics, so the reduced problem equals the full one on noise-free data.
+    - DeePC: ``1.3 (m L + n + 1)`` (n = 5), at most the number of columns. The full-state
+      system is nonlinear (the poses), its Hankel has no exact low rank. Measured (1000
+      tracking steps, noise-free, basis tracking on): r = 76 (the LTI bound) 1.34 m,
+      90: 0.17 m, 100: 0.15 m, 115 (every column at T = 150): 0.32 m, full form 0.19 m.
+    """
     if settings.hankel_rank:
         return settings.hankel_rank
-    order = 5 if settings.method == "deepc" else 2
-    return 2 * settings.window + order + 1
+    if settings.method == "deepc":
+        return min(round(1.3 * (2 * settings.window + 5 + 1)), hankel_shape(settings)[1])
+    return 2 * settings.window + 2 + 1
 
 
 def validate(settings: Any) -> Any:

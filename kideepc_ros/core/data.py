@@ -120,13 +120,22 @@ class HankelBasis:
         x_columns: state components in the state Hankel.
         rank: r, the number of basis vectors.
         refresh: slides between eigendecompositions (0: only on a full rebuild).
+        gap: a refresh replaces the basis only if ``lambda_r >= gap * lambda_{r+1}`` for
+            the window's eigenvalues: the data must show a clear rank-r behaviour. Noisy,
+            weakly exciting closed-loop data (a smooth tracking input) does not, and its
+            leading eigenvectors would mix noise into the basis; the basis learnt from the
+            persistently exciting collection is kept instead (0: always replace).
+        track: on every other slide, one subspace-iteration step (:meth:`_track`) so that
+            the basis follows a moving subspace (DeePC: the pose rows drift with the robot).
     """
 
     def __init__(self, u_depth: int, x_depth: int, x_columns: np.ndarray, rank: int,
-                 refresh: int) -> None:
+                 refresh: int, gap: float = 0.0, track: bool = False) -> None:
         self.u_depth, self.x_depth = u_depth, x_depth
         self.x_columns = np.asarray(x_columns)
-        self.rank, self.refresh = rank, refresh
+        self.rank, self.refresh, self.gap, self.track = rank, refresh, gap, track
+        self.last_gap = float("nan")
+        """``lambda_r / lambda_{r+1}`` at the last gated refresh."""
         self.rows: int | None = None
         self.gram: np.ndarray | None = None
         self.basis: np.ndarray | None = None
@@ -135,6 +144,7 @@ class HankelBasis:
         self.version = 0
         """Incremented whenever ``basis`` changes (a refresh or rebuild)."""
         self.rebuilds = 0
+        self.metric_resets = 0
         self._count: int | None = None
         self.cross: np.ndarray | None = None
         """``sum_j d_{j+1} d_j'`` over consecutive columns (for the warm start)."""
@@ -177,9 +187,12 @@ class HankelBasis:
             self._count = count
             shifted = self._slide(inputs, states, warm)
             self._since_refresh += 1
-            changed = bool(self.refresh) and self._since_refresh >= self.refresh
-            if changed:
-                self._diagonalise()
+            if self.refresh and self._since_refresh >= self.refresh:
+                changed = self._diagonalise(gated=True)
+            elif self.track:
+                changed = self._track()
+            else:
+                changed = False
             return changed, None if shifted is None else self.basis.T @ shifted
         self._count = count
         old = self.basis
@@ -198,23 +211,53 @@ class HankelBasis:
         if self.basis is not None and self.basis.shape[0] == self.rows:
             # Keep the basis (a warm start expressed in it stays valid); only the metric
             # follows the data, as between refreshes.
-            metric = self.basis.T @ self.gram @ self.basis
-            values = np.linalg.eigvalsh(metric)
-            if values[0] > 1e-12 * max(values[-1], 1.0):
-                self.metric_inverse = np.linalg.inv(metric)
-                return False
+            self._recompute_metric()
+            return False
         self._diagonalise()
         return True
 
-    def _diagonalise(self) -> None:
+    def _track(self) -> bool:
+        """One subspace-iteration step towards the leading eigenvectors of G, then the
+        Rayleigh-Ritz rotation: ``Q = orth(G B)``, ``Q' G Q = V diag(l) V'``, ``B = Q V``,
+        ``M^-1 = diag(1 / l)``. O(rows^2 r), independent of T."""
+        q, _ = np.linalg.qr(self.gram @ self.basis)
+        values, vectors = np.linalg.eigh(q.T @ self.gram @ q)
+        order = np.argsort(values)[::-1]
+        self.eigenvalues = values[order]
+        self.basis = np.ascontiguousarray(q @ vectors[:, order])
+        floor = max(self.eigenvalues[0], 1.0) * 1e-12
+        self.metric_inverse = np.diag(1.0 / np.maximum(self.eigenvalues, floor))
+        self.version += 1
+        return True
+
+    def _recompute_metric(self) -> None:
+        """``M^-1 = (B' G B)^-1`` from scratch, eigenvalues floored as in a refresh."""
+        values, vectors = np.linalg.eigh(self.basis.T @ self.gram @ self.basis)
+        floor = max(values[-1], 1.0) * 1e-12
+        self.metric_inverse = (vectors / np.maximum(values, floor)) @ vectors.T
+
+    def _diagonalise(self, gated: bool = False) -> bool:
+        """Take the leading eigenvectors of G as the basis; returns True if it did.
+
+        ``gated``: keep the current basis unless G has a spectral gap at the rank,
+        ``lambda_r >= gap * lambda_{r+1}`` (the window holds a clear rank-r behaviour).
+        """
         values, vectors = np.linalg.eigh(self.gram)
-        order = np.argsort(values)[::-1][: self.rank]
+        order = np.argsort(values)[::-1]
+        if gated:
+            self._since_refresh = 0
+            below = values[order[self.rank]] if order.size > self.rank else 0.0
+            self.last_gap = values[order[self.rank - 1]] / max(below, 1e-300)
+            if self.last_gap < self.gap:
+                return False
+        order = order[: self.rank]
         self.eigenvalues = values[order]
         self.basis = np.ascontiguousarray(vectors[:, order])
         floor = max(self.eigenvalues[0], 1.0) * 1e-12
         self.metric_inverse = np.diag(1.0 / np.maximum(self.eigenvalues, floor))
         self._since_refresh = 0
         self.version += 1
+        return True
 
     def _slide(self, inputs: np.ndarray, states: np.ndarray,
                warm: np.ndarray | None) -> np.ndarray | None:
@@ -235,8 +278,9 @@ class HankelBasis:
         for b, sign in ((self.basis.T @ new, 1.0), (self.basis.T @ old, -1.0)):
             mb = minv @ b
             denominator = 1.0 + sign * float(b @ mb)
-            if denominator <= 1e-12:  # the metric would lose definiteness: start afresh
-                self._diagonalise()
+            if denominator <= 1e-12:  # rounding would lose definiteness: recompute
+                self.metric_resets += 1
+                self._recompute_metric()
                 break
             minv -= (sign / denominator) * np.outer(mb, mb)
         return shifted

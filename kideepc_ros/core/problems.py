@@ -403,7 +403,8 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
                 np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
 
     basis = HankelBasis(window, window, np.arange(N_KIN, N_STATE), rank,
-                        settings.basis_refresh)
+                        settings.basis_refresh, settings.basis_gap,
+                        settings.basis_tracking == "on")
     structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl.expand(), x_future,
                                  lin_rows, lin_weights, con_rows, fill)
 
@@ -451,7 +452,8 @@ def build_deepc_reduced(settings: ControllerSettings) -> Problem:
                 np.concatenate([data.reference.ravel(), zeros_u, data.past_states.ravel()]),
                 np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
 
-    basis = HankelBasis(window, window + 1, np.arange(N_STATE), rank, settings.basis_refresh)
+    basis = HankelBasis(window, window + 1, np.arange(N_STATE), rank, settings.basis_refresh,
+                        settings.basis_gap, settings.basis_tracking != "off")
     structure = ReducedStructure(basis, rank, settings.lambda_alpha, None, np.zeros(0, int),
                                  lin_rows, lin_weights, con_rows, fill)
     n_pose = pose_rows.size + u_future.size
