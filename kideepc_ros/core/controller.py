@@ -107,6 +107,8 @@ class RecedingHorizonController:
         self._resync_needed = 0
         self._heading: float | None = None
         self._w = self.problem.initial_guess.copy()
+        self._offsets = np.arange(settings.horizon + 1)
+        self._reference_cache: tuple | None = None
         self._solved_once = False
         self._plan: np.ndarray | None = None
         self._plan_age = 0
@@ -184,7 +186,26 @@ class RecedingHorizonController:
 
     def _reference_at(self, offset: int | np.ndarray) -> np.ndarray:
         index = self.tracking_step - self._reference_start + np.asarray(offset)
+        if index.ndim == 1 and index.size and np.all(np.diff(index) == 1):
+            return self._reference_block(int(index[0]), index.size)
         return self.reference.poses(index * self.settings.sample_time)
+
+    _REFERENCE_BLOCK = 512
+
+    def _reference_block(self, first: int, count: int) -> np.ndarray:
+        """Poses at sample indices first..first+count-1, interpolated 512 samples at a time
+        (the reference is sampled on the controller's grid; one interpolation serves many
+        steps)."""
+        cache = self._reference_cache
+        if (cache is None or cache[0] is not self.reference or first < cache[1]
+                or first + count > cache[1] + len(cache[2])):
+            start = first
+            indices = np.arange(start, start + max(count, self._REFERENCE_BLOCK))
+            cache = (self.reference, start,
+                     self.reference.poses(indices * self.settings.sample_time))
+            self._reference_cache = cache
+        offset = first - cache[1]
+        return cache[2][offset:offset + count].copy()
 
     def _last_pose(self) -> np.ndarray:
         pending = self._pending[1] if self._pending is not None else self.recent.states[-1]
@@ -192,9 +213,9 @@ class RecedingHorizonController:
 
     def _track(self, state: np.ndarray) -> StepResult:
         settings = self.settings
-        horizon = settings.horizon
         window = self.data  # frozen after collection when hankel_update is fixed
-        reference_window = self._reference_at(np.arange(1, horizon + 1))
+        references = self._reference_at(self._offsets)  # k = 0..N in one interpolation
+        reference_window = references[1:]
         data = StepData(window.inputs, window.states, self.recent.inputs,
                         np.vstack([self.recent.states, state]), reference_window,
                         window.count)
@@ -205,7 +226,7 @@ class RecedingHorizonController:
         result = StepResult(np.zeros(N_INPUT), TRACKING, solved=True, status=solution.status,
                             iterations=solution.iterations, solve_time=solution.solve_time,
                             qp_time=solution.qp_time,
-                            reference_pose=self._reference_at(0),
+                            reference_pose=references[0],
                             reference_window=reference_window, tracking_step=self.tracking_step)
         if solution.success:
             u_plan, poses, slack = self._evaluate_plan(solution.w, p)
@@ -228,6 +249,8 @@ class RecedingHorizonController:
     def _evaluate_plan(self, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                                      float]:
         """Planned inputs (2, N), poses (N + 1, 3) and slack norm at the solution."""
+        if self.problem.lifted is not None:  # g = B z in numpy, then a small g-space plan
+            return self.problem.lifted.plan_values(w)
         plan = self._plan_function
         plan.inputs[0][:] = w
         plan.inputs[1][:] = p

@@ -98,16 +98,18 @@ class HankelBasis:
 
     Column j of D stacks ``inputs[j : j + u_depth]``, ``states[j : j + x_depth, x_columns]``
     (both sample-major, as :func:`hankel`) and a 1 (the affine row of (3f)); D has
-    ``T - max(u_depth, x_depth) + 1`` columns. Only its Gram matrix ``G = D D'``
-    (rows x rows) is stored. When the window slides by one sample, ``G`` gains the new
-    last column's outer product and loses the dropped first column's: O(rows^2), whatever T.
+    ``T - max(u_depth, x_depth) + 1`` columns. Only its Gram matrix ``G = D D'`` and its
+    cross-Gram ``C = sum_j d_{j+1} d_j'`` (rows x rows) are stored, never D. When the window
+    slides by one sample, G gains the new last column's outer product and loses the dropped
+    first column's, C likewise: O(rows^2) whatever T (applied lazily, in one matrix product
+    when G is next needed).
 
     The basis ``B`` (rows x rank, orthonormal) is the leading eigenvectors of ``G``,
-    recomputed from scratch every ``refresh`` slides (an eigendecomposition, O(rows^3)) and
-    when it is first built; a rebuild of ``G`` from a window keeps it unless the metric
-    below would be singular.
-    Between refreshes ``B`` is held and only the metric ``M = B' G B`` follows the data, as
-    ``M^-1`` by two Sherman-Morrison updates a slide (O(rank^2)). With ``g = B z``::
+    computed when it is first built and then every ``refresh`` slides (an
+    eigendecomposition, O(rows^3)), gated by ``gap``; with ``track`` a subspace-iteration
+    step follows G on every other slide. Between basis changes only the metric
+    ``M = B' G B`` follows the data, as ``M^-1`` by two Sherman-Morrison updates a slide
+    (O(rank^2)), and ``B' C B`` likewise. With ``g = B z``::
 
         min ||alpha||^2  s.t.  B' D alpha = z    equals    z' M^-1 z,
 
@@ -119,7 +121,7 @@ class HankelBasis:
         x_depth: block rows of the state Hankel.
         x_columns: state components in the state Hankel.
         rank: r, the number of basis vectors.
-        refresh: slides between eigendecompositions (0: only on a full rebuild).
+        refresh: slides between eigendecompositions (0: only when first built).
         gap: a refresh replaces the basis only if ``lambda_r >= gap * lambda_{r+1}`` for
             the window's eigenvalues: the data must show a clear rank-r behaviour. Noisy,
             weakly exciting closed-loop data (a smooth tracking input) does not, and its
@@ -127,31 +129,41 @@ class HankelBasis:
             persistently exciting collection is kept instead (0: always replace).
         track: on every other slide, one subspace-iteration step (:meth:`_track`) so that
             the basis follows a moving subspace (DeePC: the pose rows drift with the robot).
+        pinned_rows: rows of g fixed by equality constraints (k of them). The basis is then
+            rotated within its span so that only its first k columns have nonzeros there:
+            the equalities fix ``z[:k]`` and leave ``z[k:]`` free (a cheap null space).
     """
 
+    _MAX_PENDING = 128
+
     def __init__(self, u_depth: int, x_depth: int, x_columns: np.ndarray, rank: int,
-                 refresh: int, gap: float = 0.0, track: bool = False) -> None:
+                 refresh: int, gap: float = 0.0, track: bool = False,
+                 pinned_rows: np.ndarray | None = None) -> None:
+        self.pinned_rows = None if pinned_rows is None else np.asarray(pinned_rows)
         self.u_depth, self.x_depth = u_depth, x_depth
         self.x_columns = np.asarray(x_columns)
         self.rank, self.refresh, self.gap, self.track = rank, refresh, gap, track
         self.last_gap = float("nan")
         """``lambda_r / lambda_{r+1}`` at the last gated refresh."""
         self.rows: int | None = None
-        self.gram: np.ndarray | None = None
         self.basis: np.ndarray | None = None
         self.metric_inverse: np.ndarray | None = None
         self.eigenvalues: np.ndarray | None = None
         self.version = 0
-        """Incremented whenever ``basis`` changes (a refresh or rebuild)."""
+        """Incremented whenever ``basis`` changes."""
         self.rebuilds = 0
         self.metric_resets = 0
+        self._gram: np.ndarray | None = None
+        self._cross: np.ndarray | None = None
+        self._pending: list[tuple[np.ndarray, ...]] = []
+        self._cross_r: np.ndarray | None = None
+        self._b_last: np.ndarray | None = None
         self._count: int | None = None
-        self.cross: np.ndarray | None = None
-        """``sum_j d_{j+1} d_j'`` over consecutive columns (for the warm start)."""
         self._first: np.ndarray | None = None
         self._last: np.ndarray | None = None
         self._since_refresh = 0
 
+    # ------------------------------------------------------------------------- data
     def column(self, inputs: np.ndarray, states: np.ndarray, j: int) -> np.ndarray:
         """Column j of D."""
         return np.concatenate([inputs[j:j + self.u_depth].ravel(),
@@ -164,6 +176,27 @@ class HankelBasis:
         hx = hankel(states[: self.x_depth + columns - 1][:, self.x_columns], self.x_depth)
         return np.vstack([hu, hx, np.ones((1, columns))])
 
+    def _materialise(self) -> None:
+        if not self._pending:
+            return
+        new, old, second, last = (np.array(c).T for c in zip(*self._pending, strict=True))
+        self._gram += new @ new.T - old @ old.T
+        self._cross += new @ last.T - second @ old.T
+        self._pending.clear()
+
+    @property
+    def gram(self) -> np.ndarray:
+        """``G = D D'`` of the current window."""
+        self._materialise()
+        return self._gram
+
+    @property
+    def cross(self) -> np.ndarray:
+        """``C = sum_j d_{j+1} d_j'`` over consecutive columns of the current window."""
+        self._materialise()
+        return self._cross
+
+    # ----------------------------------------------------------------------- update
     def update(self, inputs: np.ndarray, states: np.ndarray, count: int | None,
                warm: np.ndarray | None = None) -> tuple[bool, np.ndarray | None]:
         """Follow the window.
@@ -185,15 +218,7 @@ class HankelBasis:
             return False, warm
         if count is not None and self._count is not None and count == self._count + 1:
             self._count = count
-            shifted = self._slide(inputs, states, warm)
-            self._since_refresh += 1
-            if self.refresh and self._since_refresh >= self.refresh:
-                changed = self._diagonalise(gated=True)
-            elif self.track:
-                changed = self._track()
-            else:
-                changed = False
-            return changed, None if shifted is None else self.basis.T @ shifted
+            return self._slide(inputs, states, warm)
         self._count = count
         old = self.basis
         changed = self._rebuild(inputs, states)
@@ -201,11 +226,54 @@ class HankelBasis:
             warm = self.basis.T @ (old @ warm)
         return changed, warm
 
+    def _slide(self, inputs: np.ndarray, states: np.ndarray,
+               warm: np.ndarray | None) -> tuple[bool, np.ndarray | None]:
+        columns = len(inputs) - max(self.u_depth, self.x_depth) + 1
+        new = self.column(inputs, states, columns - 1)
+        second = self.column(inputs, states, 0)
+        old, last = self._first, self._last
+        self._first, self._last = second, new
+        self._since_refresh += 1
+        refresh = bool(self.refresh) and self._since_refresh >= self.refresh
+        if refresh or self.track:
+            # The basis may change: carry the warm start in the rows of g.
+            shifted = None
+            if warm is not None:
+                y = self.basis @ (self.metric_inverse @ warm)
+                shifted = self.cross @ y + new * float(last @ y)
+            self._pending.append((new, old, second, last))
+            self._materialise()
+            changed = self._diagonalise(gated=True) if refresh else self._track()
+            if not changed:
+                self._recompute_metric()
+            return changed, None if shifted is None else self.basis.T @ shifted
+        b_new, b_old, b_second = (self.basis.T @ np.column_stack([new, old, second])).T
+        minv = self.metric_inverse
+        if warm is not None:
+            y = minv @ warm
+            warm = self._cross_r @ y + b_new * float(self._b_last @ y)
+        self._cross_r += (np.column_stack([b_new, -b_second])
+                          @ np.vstack([self._b_last, b_old]))
+        self._b_last = b_new
+        self._pending.append((new, old, second, last))
+        if len(self._pending) >= self._MAX_PENDING:
+            self._materialise()
+        for b, sign in ((b_new, 1.0), (b_old, -1.0)):
+            mb = minv @ b
+            denominator = 1.0 + sign * float(b @ mb)
+            if denominator <= 1e-12:  # rounding would lose definiteness: recompute
+                self.metric_resets += 1
+                self._recompute_metric()
+                break
+            minv -= (sign / denominator) * np.outer(mb, mb)
+        return False, warm
+
     def _rebuild(self, inputs: np.ndarray, states: np.ndarray) -> bool:
         d = self.matrix(inputs, states)
         self.rows = d.shape[0]
-        self.gram = d @ d.T
-        self.cross = d[:, 1:] @ d[:, :-1].T
+        self._gram = d @ d.T
+        self._cross = d[:, 1:] @ d[:, :-1].T
+        self._pending.clear()
         self._first, self._last = d[:, 0].copy(), d[:, -1].copy()
         self.rebuilds += 1
         if self.basis is not None and self.basis.shape[0] == self.rows:
@@ -216,25 +284,25 @@ class HankelBasis:
         self._diagonalise()
         return True
 
-    def _track(self) -> bool:
-        """One subspace-iteration step towards the leading eigenvectors of G, then the
-        Rayleigh-Ritz rotation: ``Q = orth(G B)``, ``Q' G Q = V diag(l) V'``, ``B = Q V``,
-        ``M^-1 = diag(1 / l)``. O(rows^2 r), independent of T."""
-        q, _ = np.linalg.qr(self.gram @ self.basis)
-        values, vectors = np.linalg.eigh(q.T @ self.gram @ q)
-        order = np.argsort(values)[::-1]
-        self.eigenvalues = values[order]
-        self.basis = np.ascontiguousarray(q @ vectors[:, order])
-        floor = max(self.eigenvalues[0], 1.0) * 1e-12
-        self.metric_inverse = np.diag(1.0 / np.maximum(self.eigenvalues, floor))
+    # ------------------------------------------------------------------------ basis
+    def _set_basis(self, basis: np.ndarray, eigenvalues: np.ndarray) -> None:
+        self.eigenvalues = eigenvalues
+        floor = max(eigenvalues[0], 1.0) * 1e-12
+        metric_inverse = np.diag(1.0 / np.maximum(eigenvalues, floor))
+        if self.pinned_rows is not None and self.pinned_rows.size:
+            # Rotate within the span so that only the first k coordinates reach the pinned
+            # rows: B[pinned] Q = [R', 0]. The span, and so the problem, is unchanged.
+            q, _ = np.linalg.qr(basis[self.pinned_rows].T, mode="complete")
+            basis = basis @ q
+            metric_inverse = q.T @ metric_inverse @ q
+        self.basis = np.ascontiguousarray(basis)
+        self.metric_inverse = metric_inverse
+        self._basis_moved()
         self.version += 1
-        return True
 
-    def _recompute_metric(self) -> None:
-        """``M^-1 = (B' G B)^-1`` from scratch, eigenvalues floored as in a refresh."""
-        values, vectors = np.linalg.eigh(self.basis.T @ self.gram @ self.basis)
-        floor = max(values[-1], 1.0) * 1e-12
-        self.metric_inverse = (vectors / np.maximum(values, floor)) @ vectors.T
+    def _basis_moved(self) -> None:
+        self._cross_r = self.basis.T @ self.cross @ self.basis
+        self._b_last = self.basis.T @ self._last
 
     def _diagonalise(self, gated: bool = False) -> bool:
         """Take the leading eigenvectors of G as the basis; returns True if it did.
@@ -244,43 +312,30 @@ class HankelBasis:
         """
         values, vectors = np.linalg.eigh(self.gram)
         order = np.argsort(values)[::-1]
+        self._since_refresh = 0
         if gated:
-            self._since_refresh = 0
             below = values[order[self.rank]] if order.size > self.rank else 0.0
             self.last_gap = values[order[self.rank - 1]] / max(below, 1e-300)
             if self.last_gap < self.gap:
                 return False
         order = order[: self.rank]
-        self.eigenvalues = values[order]
-        self.basis = np.ascontiguousarray(vectors[:, order])
-        floor = max(self.eigenvalues[0], 1.0) * 1e-12
-        self.metric_inverse = np.diag(1.0 / np.maximum(self.eigenvalues, floor))
-        self._since_refresh = 0
-        self.version += 1
+        self._set_basis(vectors[:, order], values[order])
         return True
 
-    def _slide(self, inputs: np.ndarray, states: np.ndarray,
-               warm: np.ndarray | None) -> np.ndarray | None:
-        """Drop the first column, append the new one; return ``D_new alpha(warm)``."""
-        columns = len(inputs) - max(self.u_depth, self.x_depth) + 1
-        new = self.column(inputs, states, columns - 1)
-        old, last = self._first, self._last
-        second = self.column(inputs, states, 0)
-        shifted = None
-        if warm is not None:
-            # D_new D_old' = cross + new last', applied to B M^-1 warm.
-            y = self.basis @ (self.metric_inverse @ warm)
-            shifted = self.cross @ y + new * float(last @ y)
-        self.gram += np.outer(new, new) - np.outer(old, old)
-        self.cross += np.outer(new, last) - np.outer(second, old)
-        self._first, self._last = second, new
-        minv = self.metric_inverse
-        for b, sign in ((self.basis.T @ new, 1.0), (self.basis.T @ old, -1.0)):
-            mb = minv @ b
-            denominator = 1.0 + sign * float(b @ mb)
-            if denominator <= 1e-12:  # rounding would lose definiteness: recompute
-                self.metric_resets += 1
-                self._recompute_metric()
-                break
-            minv -= (sign / denominator) * np.outer(mb, mb)
-        return shifted
+    def _track(self) -> bool:
+        """One subspace-iteration step towards the leading eigenvectors of G, then the
+        Rayleigh-Ritz rotation: ``Q = orth(G B)``, ``Q' G Q = V diag(l) V'``, ``B = Q V``,
+        ``M^-1 = diag(1 / l)``. O(rows^2 r), independent of T."""
+        gram = self.gram
+        q, _ = np.linalg.qr(gram @ self.basis)
+        values, vectors = np.linalg.eigh(q.T @ gram @ q)
+        order = np.argsort(values)[::-1]
+        self._set_basis(q @ vectors[:, order], values[order])
+        return True
+
+    def _recompute_metric(self) -> None:
+        """``M^-1 = (B' G B)^-1`` from scratch, eigenvalues floored as in a refresh."""
+        values, vectors = np.linalg.eigh(self.basis.T @ self.gram @ self.basis)
+        floor = max(values[-1], 1.0) * 1e-12
+        self.metric_inverse = (vectors / np.maximum(values, floor)) @ vectors.T
+        self._basis_moved()

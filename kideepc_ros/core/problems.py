@@ -81,6 +81,9 @@ class Problem:
         lbw, ubw: bounds on ``w``, numpy (n_w,).
         plan: CasADi Function ``(w, p) -> (u (2, N), x_dyn (2, N), poses (3, N + 1),
             slack_norm)`` giving the predicted inputs, velocities and poses for k = 0..N.
+        lifted: the reduced form's structure (see :class:`ReducedStructure`), or None.
+        quadratic: a symmetric matrix ``P(p)`` (n_w x n_w) when the cost is
+            ``r' r + w' P w`` (the reduced form's ``lambda_alpha z' M^-1 z``), or None.
         shift_decision: True when the warm start must be shifted one step in time (NMPC);
             False for the Hankel methods, where the sliding window shifts by itself
             (H_{t+1} alpha = rows 1.. of H_t alpha).
@@ -100,6 +103,7 @@ class Problem:
     initial_guess: np.ndarray
     shift_decision: bool = False
     lifted: ReducedStructure | None = None
+    quadratic: ca.MX | None = None
 
     @property
     def n_w(self) -> int:
@@ -269,12 +273,13 @@ def build_deepc(settings: ControllerSettings) -> Problem:
 class ReducedStructure:
     """How a reduced Hankel problem is assembled from its rank-r basis (see module docstring).
 
-    The prediction is ``g = B z`` (rows of ``D = [H_u; H_x; 1']``). The residual is
-    ``[r_nl(g[nl_rows], p_nl); lin_weights * (g[lin_rows] - lin_offset);
-    sqrt(lambda_alpha) W z]`` with ``W' W = M^-1`` (:class:`~kideepc_ros.core.data.HankelBasis`)
-    and the constraints are ``g[con_rows] - con_offset`` in static bounds. The per-step
+    The prediction is ``g = B z`` (rows of ``D = [H_u; H_x; 1']``). The cost is ``r' r +
+    lambda_alpha z' M^-1 z`` with the residual ``r = [r_nl(g[nl_rows], p_nl);
+    lin_weights * (g[lin_rows] - lin_offset)]`` and ``M^-1`` from
+    :class:`~kideepc_ros.core.data.HankelBasis`; the constraints are
+    ``g[con_rows] - con_offset`` in static bounds. The per-step
     values (``p_nl``, ``lin_offset``, ``con_offset``) are filled by :meth:`prepare`; the
-    symbolic problem reads them, with ``B`` and ``W``, from ``p``.
+    symbolic problem reads them, with ``B`` and ``M^-1``, from ``p``.
 
     Attributes:
         basis: the data basis, updated as the window slides.
@@ -299,6 +304,9 @@ class ReducedStructure:
     p_nl: np.ndarray | None = None
     lin_offset: np.ndarray | None = None
     con_offset: np.ndarray | None = None
+    _p: np.ndarray | None = None
+    _p_version: int = -1
+    _plan: object = None
 
     def prepare(self, data: StepData, warm: np.ndarray | None = None) -> np.ndarray | None:
         """Follow the data window and fill this step's values.
@@ -312,15 +320,32 @@ class ReducedStructure:
         self.p_nl, self.lin_offset, self.con_offset = self.fill(data)
         return warm
 
-    def weight_factor(self) -> np.ndarray:
-        """``W`` with ``W' W = M^-1`` (upper triangular)."""
-        return np.linalg.cholesky(self.basis.metric_inverse).T
-
     def assemble(self) -> np.ndarray:
-        """The parameter vector ``p = [vec B, vec W, p_nl, lin_offset, con_offset]``."""
-        return np.concatenate([self.basis.basis.ravel(order="F"),
-                               self.weight_factor().ravel(order="F"), self.p_nl,
-                               self.lin_offset, self.con_offset])
+        """The parameter vector ``p = [vec B, vec M^-1, p_nl, lin_offset, con_offset]``."""
+        basis = self.basis.basis
+        n_b, n_m = basis.size, self.rank * self.rank
+        if self._p is None:
+            self._p = np.empty(n_b + n_m + self.p_nl.size + self.lin_offset.size
+                               + self.con_offset.size)
+        p = self._p
+        if self._p_version != self.basis.version:
+            p[:n_b] = basis.ravel(order="F")
+            self._p_version = self.basis.version
+        p[n_b:n_b + n_m] = self.basis.metric_inverse.ravel()  # symmetric
+        np.concatenate([self.p_nl, self.lin_offset, self.con_offset], out=p[n_b + n_m:])
+        return p.copy()
+
+    def plan_values(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """Planned inputs (2, N), poses (N + 1, 3) and slack norm of ``z = w`` on the data
+        last prepared: ``g = B z`` in numpy, then the small g-space plan Function."""
+        plan = self._plan
+        np.matmul(self.basis.basis, w, out=plan.inputs[0])
+        plan.inputs[1][:] = self.p_nl
+        plan.inputs[2][:] = self.lin_offset
+        plan()
+        horizon = plan.outputs[0].size // N_INPUT
+        return (plan.outputs[0].reshape(horizon, N_INPUT).T.copy(),
+                plan.outputs[2].reshape(horizon + 1, N_KIN).copy(), float(plan.outputs[3][0]))
 
     def pack(self, data: StepData) -> np.ndarray:
         """:meth:`prepare` then :meth:`assemble`."""
@@ -335,25 +360,31 @@ def _reduced_problem(name: str, settings: ControllerSettings, structure: Reduced
     rank = structure.rank
     z = ca.MX.sym("z", rank)
     p_b = ca.MX.sym("B", n_rows, rank)
-    p_w = ca.MX.sym("W", rank, rank)
+    p_m = ca.MX.sym("M_inv", rank, rank)
     p_nl = ca.MX.sym("p_nl", n_p_nl)
     p_lin = ca.MX.sym("lin_offset", structure.lin_rows.size)
     p_con = ca.MX.sym("con_offset", structure.con_rows.size)
-    p = ca.vertcat(ca.vec(p_b), ca.vec(p_w), p_nl, p_lin, p_con)
+    p = ca.vertcat(ca.vec(p_b), ca.vec(p_m), p_nl, p_lin, p_con)
     g = ca.mtimes(p_b, z)
     parts = []
     if structure.nl is not None:
         parts.append(structure.nl(g[structure.nl_rows.tolist()], p_nl)[0])
     parts.append(structure.lin_weights * (g[structure.lin_rows.tolist()] - p_lin))
-    parts.append(np.sqrt(settings.lambda_alpha) * ca.mtimes(p_w, z))
     residual = ca.vertcat(*parts)
     constraints = g[structure.con_rows.tolist()] - p_con
     u_seq, x_dyn, poses, slack = plan_outputs(g, p_nl, p_lin)
     plan = ca.Function("plan", [z, p], [u_seq, x_dyn, poses, ca.norm_2(slack)],
                        ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
+    g_sym = ca.MX.sym("g", n_rows)
+    plan_g = ca.Function("plan_g", [g_sym, p_nl, p_lin],
+                         [ca.densify(e) for e in plan_outputs(g_sym, p_nl, p_lin)[:3]]
+                         + [ca.norm_2(plan_outputs(g_sym, p_nl, p_lin)[3])])
+    from .solvers import BufferedFunction  # noqa: PLC0415 (solvers imports this module)
+
+    structure._plan = BufferedFunction(plan_g.expand())
     return Problem(name, z, p, residual, constraints, lbg, ubg, np.full(rank, -np.inf),
                    np.full(rank, np.inf), plan, structure.pack, np.zeros(rank),
-                   lifted=structure)
+                   lifted=structure, quadratic=settings.lambda_alpha * p_m)
 
 
 def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
@@ -404,7 +435,7 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
 
     basis = HankelBasis(window, window, np.arange(N_KIN, N_STATE), rank,
                         settings.basis_refresh, settings.basis_gap,
-                        settings.basis_tracking == "on")
+                        settings.basis_tracking == "on", np.concatenate([u_ini, one]))
     structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl.expand(), x_future,
                                  lin_rows, lin_weights, con_rows, fill)
 
@@ -453,7 +484,8 @@ def build_deepc_reduced(settings: ControllerSettings) -> Problem:
                 np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
 
     basis = HankelBasis(window, window + 1, np.arange(N_STATE), rank, settings.basis_refresh,
-                        settings.basis_gap, settings.basis_tracking != "off")
+                        settings.basis_gap, settings.basis_tracking != "off",
+                        np.concatenate([u_ini, one]))
     structure = ReducedStructure(basis, rank, settings.lambda_alpha, None, np.zeros(0, int),
                                  lin_rows, lin_weights, con_rows, fill)
     n_pose = pose_rows.size + u_future.size

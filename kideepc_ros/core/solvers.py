@@ -160,8 +160,11 @@ class RtiSolver:
         w, p = problem.w, problem.p
         r, g = problem.residual, problem.constraints
         self.n_w, self.n_r, self.n_g = problem.n_w, int(r.numel()), int(g.numel())
+        quadratic = (ca.densify(problem.quadratic) if problem.quadratic is not None
+                     else ca.MX.zeros(self.n_w, self.n_w))
         linearise = ca.Function("linearise", [w, p], [r, ca.densify(ca.jacobian(r, w)), g,
-                                                       ca.densify(ca.jacobian(g, w))])
+                                                       ca.densify(ca.jacobian(g, w)),
+                                                       quadratic])
         self._linearise = BufferedFunction(linearise.expand())
         qp_structure = {"h": ca.Sparsity.dense(self.n_w, self.n_w),
                         "a": ca.Sparsity.dense(self.n_g, self.n_w)}
@@ -189,8 +192,9 @@ class RtiSolver:
             lin()
             r, jr_cols, g = lin.outputs[0], lin.outputs[1], lin.outputs[2]
             jacobian_t = jr_cols.reshape(self.n_w, self.n_r)  # J' (column-major J)
-            qp.inputs[self._qp_in["h"]][:] = (jacobian_t @ jacobian_t.T).ravel()
-            qp.inputs[self._qp_in["g"]][:] = jacobian_t @ r
+            quadratic = lin.outputs[4].reshape(self.n_w, self.n_w)  # symmetric
+            qp.inputs[self._qp_in["h"]][:] = (jacobian_t @ jacobian_t.T + quadratic).ravel()
+            qp.inputs[self._qp_in["g"]][:] = jacobian_t @ r + quadratic @ w
             qp.inputs[self._qp_in["lba"]][:] = problem.lbg - g
             qp.inputs[self._qp_in["uba"]][:] = problem.ubg - g
             qp.inputs[self._qp_in["lbx"]][:] = problem.lbw - w
@@ -244,7 +248,43 @@ class ReducedRtiSolver:
         self._qp.inputs[self._qp_in["ubx"]][:] = np.inf
         self._version = -1
         self._scaled_offset = np.zeros(lifted.lin_rows.size)
+        equal = problem.lbg == problem.ubg
+        self._eq, self._in = np.flatnonzero(equal), np.flatnonzero(~equal)
+        self._step = np.zeros(rank)
+        self._pinned: np.ndarray | None = None
+        self.equality_shortcut = True
+        """Try the equality-only KKT solve before the QP solver (exact when it is taken)."""
+        self.kkt_steps = 0
         self.name = f"rti/{qp_solver}"
+
+    def _equality_step(self, hessian: np.ndarray, gradient: np.ndarray, lba: np.ndarray,
+                       uba: np.ndarray) -> np.ndarray | None:
+        """The QP's solution if no inequality is active at it, else None.
+
+        Solves the QP with the equality constraints alone (the initial window (3e) and
+        (3f)) and accepts the step only if it satisfies every inequality row (bounds (3g))
+        to ``1e-9``. The QP is convex, so that step, with zero inequality multipliers, is
+        then its exact solution; otherwise the QP solver decides the active set. The basis
+        is rotated so that the equalities read ``R' d[:k] = b_e`` (see ``pinned_rows`` of
+        :class:`~kideepc_ros.core.data.HankelBasis`): ``d[:k]`` by a k x k solve, ``d[k:]``
+        from the reduced (r - k) Hessian. In tracking no bound is active in most steps,
+        and this is several times cheaper than a QP solver call.
+        """
+        if not self.equality_shortcut or self._pinned is None:
+            return None
+        k = self._pinned.shape[0]
+        step = self._step
+        step[:k] = self._pinned_inverse @ lba[self._eq]
+        rhs = -(gradient[k:] + hessian[k:, :k] @ step[:k])
+        try:
+            step[k:] = np.linalg.solve(hessian[k:, k:], rhs)
+        except np.linalg.LinAlgError:
+            return None
+        rows = self._b_con_in @ step
+        if not (np.all(np.isfinite(step)) and np.all(rows >= lba[self._in] - 1e-9)
+                and np.all(rows <= uba[self._in] + 1e-9)):
+            return None
+        return step.copy()
 
     def _use_basis(self) -> None:
         lifted = self._lifted
@@ -254,6 +294,15 @@ class ReducedRtiSolver:
         self._h_lin = self._b_lin.T @ self._b_lin
         self._b_con = basis[lifted.con_rows]
         self._qp.inputs[self._qp_in["a"]][:] = self._b_con.ravel(order="F")
+        self._b_con_in = np.ascontiguousarray(self._b_con[self._in])
+        # With the basis rotated for the pinned rows, B[eq] = [R', 0].
+        k = self._eq.size
+        a_eq = self._b_con[self._eq]
+        self._pinned = None
+        if (k and np.allclose(a_eq[:, k:], 0.0, atol=1e-12)
+                and np.linalg.cond(a_eq[:, :k]) < 1e10):
+            self._pinned = a_eq[:, :k]
+            self._pinned_inverse = np.linalg.inv(self._pinned)
         self._version = lifted.basis.version
 
     def solve(self, w0: np.ndarray, data: StepData, iterations: int = 1) -> SolveResult:
@@ -281,20 +330,25 @@ class ReducedRtiSolver:
                 jacobian = nl.outputs[1].reshape(-1, self._n_nl).T @ self._b_nl
                 hessian += jacobian.T @ jacobian
                 gradient += jacobian.T @ nl.outputs[0]
-            h_in[:] = hessian.ravel()
-            g_in[:] = gradient
             constraint = self._b_con @ w - lifted.con_offset
             np.subtract(problem.lbg, constraint, out=lba)
             np.subtract(problem.ubg, constraint, out=uba)
             qp_start = time.perf_counter()
-            code = self._run_qp(qp)
+            step = self._equality_step(hessian, gradient, lba, uba)
+            if step is not None:
+                status, success = "equality KKT, no bound active", True
+                self.kkt_steps += 1
+            else:
+                h_in[:] = hessian.ravel()
+                g_in[:] = gradient
+                code = self._run_qp(qp)
+                stats = qp.stats()
+                step = qp.outputs[self._qp_x]
+                status = str(stats.get("return_status", code))
+                success = (code == 0 and bool(stats.get("success", False))
+                           and bool(np.all(np.isfinite(step))))
             qp_elapsed += time.perf_counter() - qp_start
-            stats = qp.stats()
             elapsed += time.perf_counter() - start
-            step = qp.outputs[self._qp_x]
-            status = str(stats.get("return_status", code))
-            success = (code == 0 and bool(stats.get("success", False))
-                       and bool(np.all(np.isfinite(step))))
             if not success:
                 break
             w = w + step
@@ -315,7 +369,10 @@ class IpoptSolver:
                  max_wall_time: float = 0.04) -> None:
         self.problem = problem
         r = problem.residual
-        nlp = {"x": problem.w, "p": problem.p, "f": ca.dot(r, r), "g": problem.constraints}
+        cost = ca.dot(r, r)
+        if problem.quadratic is not None:
+            cost = cost + ca.bilin(problem.quadratic, problem.w, problem.w)
+        nlp = {"x": problem.w, "p": problem.p, "f": cost, "g": problem.constraints}
         self._bounds = {"lbg": problem.lbg, "ubg": problem.ubg, "lbx": problem.lbw,
                         "ubx": problem.ubw}
         # Measured alternatives that were slower here (KiDeePC, paper sizes): MX without
