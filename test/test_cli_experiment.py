@@ -79,3 +79,22 @@ def test_bench_reports_every_pair_and_ratio(tmp_path):
     assert rti["vs_ipopt"]["work_median_speedup"] > 0
     assert rti["solver_failures"] == 0
     assert (out / "bench.md").read_text().count("| nmpc |") == 2
+
+
+def test_bench_sweep_fits_growth_and_plots(tmp_path):
+    out = tmp_path / "sweep"
+    assert main(["bench", "--steps", "12", "--methods", "kideepc", "--solvers", "rti/daqp",
+                 "--sweep", "data_length=150,200", "--sweep", "horizon=30,60",
+                 "--forms", "reduced,full", "--out", str(out), "--no-progress"]) == 0
+    report = json.loads((out / "bench.json").read_text())
+    points = {(r["form"], r["data_length"], r["horizon"]) for r in report["runs"]}
+    # horizon = 60 needs T >= 200: (150, 60) is skipped and reported, not an error.
+    assert points == {(f, t, n) for f in ("reduced", "full") for t, n in
+                      ((150, 30), (200, 30), (200, 60))}
+    assert {(s["form"], s["data_length"], s["horizon"]) for s in report["skipped"]} == {
+        ("reduced", 150, 60), ("full", 150, 60)}
+    growth = {(g["form"], g["fixed"]["horizon"]): g for g in report["growth"]}
+    assert set(growth) == {("reduced", 30), ("full", 30)}
+    assert all(np.isfinite(g["exponent"]) for g in growth.values())
+    assert (out / "sweep.png").stat().st_size > 10_000
+    assert "exponent" in (out / "bench.md").read_text()

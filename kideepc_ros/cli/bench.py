@@ -7,6 +7,11 @@ whole controller step (buffer update, parameter packing, solve, plan extraction)
 median / p99 / max; the tracking error; and every solver's ratio to IPOPT for the same method.
 Build time is reported separately. Timings are wall-clock on a shared machine: compare the
 ratios and medians of one run, not absolute numbers across runs.
+
+``--sweep NAME=V1,V2,...`` (repeatable) runs every combination for the cross product of the
+swept controller parameters and ``--forms reduced,full`` for each Hankel form; with
+``data_length`` swept it fits the growth exponent of the step median in T and plots the cost
+against T (``sweep.png``).
 """
 
 from __future__ import annotations
@@ -52,6 +57,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--config", type=Path, help="controller params YAML")
     parser.add_argument("--out", type=Path, default=Path("runs/bench"))
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--sweep", action="append", default=[], metavar="NAME=V1,V2,...",
+                        help="sweep a controller parameter (repeatable: the cross product "
+                        "of all sweeps), e.g. --sweep data_length=150,300,600,1200 --sweep "
+                        "horizon=30,60; invalid combinations are skipped and listed. Writes "
+                        "sweep.png and the fitted growth exponent of the tick median in T")
+    parser.add_argument("--forms", default="reduced", metavar="F1,F2",
+                        help="hankel_form(s) to run, comma-separated: reduced, full "
+                        "(default reduced; NMPC has a single form)")
     parser.set_defaults(func=run)
 
 
@@ -92,25 +105,74 @@ def _overrides(method: str, solver: str, ipopt_time: float) -> dict:
     return {"method": method, "solver": "rti", "qp_solver": solver.split("/", 1)[1]}
 
 
+def _parse_sweeps(specs: list[str]) -> dict[str, list]:
+    sweeps: dict[str, list] = {}
+    for spec in specs:
+        name, sep, values = spec.partition("=")
+        if not sep or not values:
+            raise ConfigError(f"--sweep '{spec}': expected NAME=V1,V2,...")
+        parsed = []
+        for text in values.split(","):
+            try:
+                value = int(text)
+            except ValueError:
+                try:
+                    value = float(text)
+                except ValueError:
+                    value = text
+            parsed.append(value)
+        sweeps[name.strip()] = parsed
+    return sweeps
+
+
+def _points(sweeps: dict[str, list]) -> list[dict]:
+    points = [{}]
+    for name, values in sweeps.items():
+        points = [{**point, name: value} for point in points for value in values]
+    return points
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run the benchmark and write ``bench.json`` and ``bench.md``."""
+    """Run the benchmark and write ``bench.json`` and ``bench.md`` (and, with ``--sweep``,
+    ``sweep.png``)."""
+    skipped: list[dict] = []
     try:
         pairs = _pairs(args)
-        settings = {pair: load_controller_settings(args.config, _overrides(*pair,
-                                                                           args.ipopt_time_limit))
-                    for pair in pairs}
+        sweeps = _parse_sweeps(args.sweep)
+        forms = [f.strip() for f in args.forms.split(",") if f.strip()]
+        for form in forms:
+            if form not in ("reduced", "full"):
+                raise ConfigError(f"--forms: unknown hankel_form '{form}' (reduced, full)")
+        settings = {}
+        for pair in pairs:
+            for form in forms if pair[0] != "nmpc" else forms[:1]:
+                for point in _points(sweeps):
+                    overrides = {**_overrides(*pair, args.ipopt_time_limit), **point}
+                    if pair[0] != "nmpc":
+                        overrides["hankel_form"] = form
+                    key = (*pair, form if pair[0] != "nmpc" else "-", tuple(point.items()))
+                    try:
+                        settings[key] = load_controller_settings(args.config, overrides)
+                    except ConfigError as error:
+                        if not sweeps or "unknown parameter" in str(error):
+                            raise
+                        skipped.append({"method": pair[0], "solver": pair[1], "form": form,
+                                        **point, "reason": str(error)})
         plant = load_sim_settings()
     except ConfigError as error:
         print(f"kideepc bench: {error}", file=sys.stderr)
         return 2
     runs = []
-    for (method, solver), config in settings.items():
-        with tqdm(total=config.data_length + args.steps, desc=f"{method} {solver}",
+    for (method, solver, form, point), config in settings.items():
+        label = " ".join([method, solver, form] + [f"{k}={v}" for k, v in point])
+        with tqdm(total=config.data_length + args.steps, desc=label,
                   unit="step", disable=args.no_progress, leave=False) as bar:
             log = run_closed_loop(config, plant, args.steps, progress=bar.update)
         metrics = log.metrics(method)
         runs.append({
-            "method": method, "solver": solver, "steps": metrics["steps"],
+            "method": method, "solver": solver, "form": form, "sweep": dict(point),
+            "data_length": config.data_length, "horizon": config.horizon,
+            "steps": metrics["steps"],
             "build_s": log.build_time, "mean_error_m": metrics["mean_error_m"],
             "solver_failures": metrics["solver_failures"],
             "solve_ms": timing_ms(log.solve_time), "qp_ms": timing_ms(log.qp_time),
@@ -120,7 +182,8 @@ def run(args: argparse.Namespace) -> int:
         })
     for entry in runs:
         reference = next((r for r in runs if r["method"] == entry["method"]
-                          and r["solver"] == "ipopt"), None)
+                          and r["solver"] == "ipopt" and r["form"] == entry["form"]
+                          and r["sweep"] == entry["sweep"]), None)
         if reference is not None and entry is not reference:
             entry["vs_ipopt"] = {
                 "solve_median_speedup": reference["solve_ms"]["median"]
@@ -132,13 +195,83 @@ def run(args: argparse.Namespace) -> int:
                 / reference["mean_error_m"],
             }
     report = {"machine": machine_info(), "steps": args.steps, "runs": runs}
+    if sweeps:
+        report["sweeps"] = sweeps
+        report["skipped"] = skipped
+        report["growth"] = growth_exponents(runs)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench.json").write_text(json.dumps(json_safe(report), indent=2) + "\n")
     table = markdown(report)
     (args.out / "bench.md").write_text(table)
     print(table)
+    if sweeps and "data_length" in sweeps:
+        plot_sweep(report, args.out / "sweep.png")
+        print(f"written: {args.out / 'sweep.png'}")
     print(f"written: {args.out / 'bench.json'}")
     return 0
+
+
+def _group_key(run: dict) -> tuple:
+    others = tuple((k, v) for k, v in run["sweep"].items() if k != "data_length")
+    return (run["method"], run["solver"], run["form"], others)
+
+
+def growth_exponents(runs: list[dict]) -> list[dict]:
+    """Least-squares slope of log(tick median) against log(T) for every group of runs
+    that differ only in ``data_length``: tick ~ T^exponent."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in runs:
+        groups.setdefault(_group_key(r), []).append(r)
+    result = []
+    for (method, solver, form, others), members in groups.items():
+        lengths = np.array([m["data_length"] for m in members], dtype=float)
+        medians = np.array([m["work_ms"]["median"] for m in members], dtype=float)
+        if np.unique(lengths).size < 2:
+            continue
+        slope = float(np.polyfit(np.log(lengths), np.log(medians), 1)[0])
+        order = np.argsort(lengths)
+        result.append({"method": method, "solver": solver, "form": form,
+                       "fixed": dict(others), "exponent": slope,
+                       "data_lengths": lengths[order].tolist(),
+                       "work_median_ms": medians[order].tolist(),
+                       "ratio_largest_to_smallest": float(medians[order][-1]
+                                                          / medians[order][0])})
+    return result
+
+
+def plot_sweep(report: dict, path: Path) -> None:
+    """Tick (work) median and p99 against T, one line per group, log-log."""
+    import matplotlib  # noqa: PLC0415 (only needed with --sweep)
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    figure, axis = plt.subplots(figsize=(7.0, 4.5))
+    groups: dict[tuple, list[dict]] = {}
+    for r in report["runs"]:
+        groups.setdefault(_group_key(r), []).append(r)
+    exponents = {(g["method"], g["solver"], g["form"], tuple(g["fixed"].items())):
+                 g["exponent"] for g in report.get("growth", [])}
+    for key, members in groups.items():
+        members = sorted(members, key=lambda m: m["data_length"])
+        lengths = [m["data_length"] for m in members]
+        label = " ".join([key[0], key[1], key[2]] + [f"{k}={v}" for k, v in key[3]])
+        if key in exponents:
+            label += f" (T^{exponents[key]:.2f})"
+        line, = axis.plot(lengths, [m["work_ms"]["median"] for m in members], "o-",
+                          label=label)
+        axis.plot(lengths, [m["work_ms"]["p99"] for m in members], "x:",
+                  color=line.get_color())
+    axis.set_xscale("log")
+    axis.set_yscale("log")
+    axis.set_xlabel("data window T [samples]")
+    axis.set_ylabel("whole controller step [ms] (o median, x p99)")
+    axis.set_title(f"Tick cost against T ({report['steps']} tracking steps a point)")
+    axis.grid(True, which="both", alpha=0.3)
+    axis.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
 
 
 def markdown(report: dict) -> str:
@@ -147,19 +280,39 @@ def markdown(report: dict) -> str:
     lines = [f"Machine: {machine['cores']} cores, {machine['cpu_model']}; Python "
              f"{machine['python']}, CasADi {machine['casadi']}, numpy {machine['numpy']}, "
              f"BLAS threads {machine['blas_threads']}. {report['steps']} tracking steps a run.",
-             "", "| method | solver | build [s] | solve [ms] | QP [ms] | whole step [ms] | "
-             "steps > Ts | mean error [m] | failures | speed-up vs IPOPT (step median) | "
-             "error vs IPOPT |", "|---|---|---:|---|---|---|---:|---:|---:|---:|---:|"]
+             "", "| method | solver | form | sweep | build [s] | solve [ms] | QP [ms] | "
+             "whole step [ms] | steps > Ts | mean error [m] | failures | speed-up vs IPOPT "
+             "(step median) | error vs IPOPT |",
+             "|---|---|---|---|---:|---|---|---|---:|---:|---:|---:|---:|"]
 
     def fmt(t: dict) -> str:
         return f"{t['median']:.2f} / {t['p99']:.2f} / {t['max']:.1f}"
 
     for r in report["runs"]:
         versus = r.get("vs_ipopt")
+        sweep = ", ".join(f"{k}={v}" for k, v in r.get("sweep", {}).items()) or "–"
         lines.append(
-            f"| {r['method']} | {r['solver']} | {r['build_s']:.2f} | {fmt(r['solve_ms'])} | "
+            f"| {r['method']} | {r['solver']} | {r.get('form', '-')} | {sweep} | "
+            f"{r['build_s']:.2f} | {fmt(r['solve_ms'])} | "
             f"{fmt(r['qp_ms'])} | {fmt(r['work_ms'])} | {r['steps_over_period']} | "
             f"{r['mean_error_m']:.4f} | {r['solver_failures']} | "
             + (f"{versus['work_median_speedup']:.1f}x | "
                f"{100 * versus['error_relative_difference']:.1f} % |" if versus else "– | – |"))
+    if report.get("growth"):
+        lines += ["", "Growth of the whole-step median with T (least-squares fit of "
+                  "log median against log T):", "",
+                  "| method | solver | form | fixed | T | step median [ms] | exponent | "
+                  "largest / smallest T |", "|---|---|---|---|---|---|---:|---:|"]
+        for g in report["growth"]:
+            fixed = ", ".join(f"{k}={v}" for k, v in g["fixed"].items()) or "–"
+            lines.append(
+                f"| {g['method']} | {g['solver']} | {g['form']} | {fixed} | "
+                f"{', '.join(str(int(t)) for t in g['data_lengths'])} | "
+                f"{', '.join(f'{m:.2f}' for m in g['work_median_ms'])} | "
+                f"{g['exponent']:.2f} | {g['ratio_largest_to_smallest']:.2f}x |")
+    for s in report.get("skipped", []):
+        lines.append(f"\nskipped {s['method']} {s['solver']} {s['form']} "
+                     + ", ".join(f"{k}={v}" for k, v in s.items()
+                                 if k not in ("method", "solver", "form", "reason"))
+                     + f": {s['reason']}")
     return "\n".join(lines) + "\n"

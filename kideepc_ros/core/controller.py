@@ -185,9 +185,10 @@ class RecedingHorizonController:
         self._reference_start = 0
 
     def _reference_at(self, offset: int | np.ndarray) -> np.ndarray:
+        if offset is self._offsets:  # k = 0..N: consecutive samples, from the block cache
+            return self._reference_block(self.tracking_step - self._reference_start,
+                                         offset.size)
         index = self.tracking_step - self._reference_start + np.asarray(offset)
-        if index.ndim == 1 and index.size and np.all(np.diff(index) == 1):
-            return self._reference_block(int(index[0]), index.size)
         return self.reference.poses(index * self.settings.sample_time)
 
     _REFERENCE_BLOCK = 512

@@ -258,14 +258,22 @@ class HankelBasis:
         self._pending.append((new, old, second, last))
         if len(self._pending) >= self._MAX_PENDING:
             self._materialise()
-        for b, sign in ((b_new, 1.0), (b_old, -1.0)):
-            mb = minv @ b
-            denominator = 1.0 + sign * float(b @ mb)
-            if denominator <= 1e-12:  # rounding would lose definiteness: recompute
-                self.metric_resets += 1
-                self._recompute_metric()
-                break
-            minv -= (sign / denominator) * np.outer(mb, mb)
+        # Woodbury for M + b_new b_new' - b_old b_old': one rank-2 update of M^-1.
+        u = np.column_stack([b_new, b_old])
+        mu = minv @ u
+        capacitance = u.T @ mu
+        capacitance[0, 0] += 1.0
+        capacitance[1, 1] -= 1.0
+        determinant = capacitance[0, 0] * capacitance[1, 1] - capacitance[0, 1] ** 2
+        # M' stays positive definite iff 1 + b_new' M^-1 b_new > 0 (always) and the
+        # downdate keeps it so: det(C) < 0 with C = diag(1, -1) + U' M^-1 U.
+        if determinant >= -1e-12 * max(1.0, abs(capacitance[0, 0])):
+            self.metric_resets += 1  # rounding would lose definiteness: recompute
+            self._recompute_metric()
+            return False, warm
+        inverse = np.array([[capacitance[1, 1], -capacitance[0, 1]],
+                            [-capacitance[0, 1], capacitance[0, 0]]]) / determinant
+        minv -= mu @ inverse @ mu.T
         return False, warm
 
     def _rebuild(self, inputs: np.ndarray, states: np.ndarray) -> bool:

@@ -281,8 +281,9 @@ class ReducedRtiSolver:
         except np.linalg.LinAlgError:
             return None
         rows = self._b_con_in @ step
-        if not (np.all(np.isfinite(step)) and np.all(rows >= lba[self._in] - 1e-9)
-                and np.all(rows <= uba[self._in] + 1e-9)):
+        lower, upper = lba[self._in], uba[self._in]
+        # NaN fails both comparisons, so a non-finite step is refused too.
+        if not (min(np.min(rows - lower), np.min(upper - rows)) >= -1e-9):
             return None
         return step.copy()
 
