@@ -21,6 +21,10 @@ controller:
     basis_gap: 100.0
     # reduced form: on: one subspace-iteration step of the basis every slide; auto: on for DeePC (its pose rows drift with the robot), off for KiDeePC (LTI: the behaviour's subspace does not move). [string] unit: -; one of auto|on|off
     basis_tracking: auto
+    # reduced form: pca: leading eigenvectors of D D'; regression: graph of the least-squares predictor of the states from the inputs, the state at k = 0 and 1 (needs rank m L + n + 1); auto: regression for KiDeePC, pca for DeePC. [string] unit: -; one of auto|pca|regression
+    basis_estimate: auto
+    # reduced KiDeePC: x_dyn at k = 0 in the kinematics (3d): measured (3b), or fitted: the prediction g at k = 0 (the data's least-squares estimate from the initial window). [string] unit: -; one of measured|fitted
+    initial_velocity: measured
     # controller period Ts. [double] unit: s; > 0.0, <= 1.0
     sample_time: 0.05
     # past window T_ini. [integer] unit: samples; >= 1, <= 50
@@ -36,7 +40,7 @@ controller:
     # regularisation of alpha. [double] unit: -; > 0.0
     lambda_alpha: 1.0e-6
     # penalty of the slack sigma (ours; the paper's 1e6 makes the initial window fit measurement noise exactly). [double] unit: -; > 0.0
-    lambda_sigma: 100.0
+    lambda_sigma: 30.0
     # lower input bound (u_v, u_omega). [double[]] unit: -
     u_min: [-1.0, -1.0]
     # upper input bound (u_v, u_omega). [double[]] unit: -

@@ -35,8 +35,8 @@ def test_paper_values_are_the_defaults():
     s = load_controller_settings()
     assert (s.t_ini, s.horizon, s.data_length, s.window) == (5, 30, 150, 35)
     assert s.q_weights == [50.0, 50.0, 10.0] and s.r_weights == [1.0, 1.0]
-    # lambda_sigma is ours (100, not the paper's 1e6): robust to measurement noise.
-    assert (s.lambda_alpha, s.lambda_sigma, s.sample_time) == (1e-6, 100.0, 0.05)
+    # lambda_sigma is ours (30, not the paper's 1e6): robust to measurement noise.
+    assert (s.lambda_alpha, s.lambda_sigma, s.sample_time) == (1e-6, 30.0, 0.05)
     assert (s.u_min, s.u_max, s.x_dyn_min, s.x_dyn_max) == ([-1, -1], [1, 1], [0, -1], [1, 1])
     sim = load_sim_settings()
     assert (sim.sample_time, sim.tau_v, sim.tau_omega) == (0.05, 0.3, 0.2)

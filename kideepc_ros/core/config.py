@@ -72,6 +72,15 @@ class ControllerSettings:
                                 "of the basis every slide; auto: on for DeePC (its pose rows "
                                 "drift with the robot), off for KiDeePC (LTI: the behaviour's "
                                 "subspace does not move)", choices=("auto", "on", "off"))
+    basis_estimate: str = _spec("auto", "-", "reduced form: pca: leading eigenvectors of "
+                                "D D'; regression: graph of the least-squares predictor of "
+                                "the states from the inputs, the state at k = 0 and 1 (needs "
+                                "rank m L + n + 1); auto: regression for KiDeePC, pca for "
+                                "DeePC", choices=("auto", "pca", "regression"))
+    initial_velocity: str = _spec("measured", "-", "reduced KiDeePC: x_dyn at k = 0 in the "
+                                  "kinematics (3d): measured (3b), or fitted: the prediction "
+                                  "g at k = 0 (the data's least-squares estimate from the "
+                                  "initial window)", choices=("measured", "fitted"))
     sample_time: float = _spec(0.05, "s", "controller period Ts", low=0.0, high=1.0,
                                low_open=True)
     t_ini: int = _spec(5, "samples", "past window T_ini", low=1, high=50)
@@ -83,7 +92,7 @@ class ControllerSettings:
     r_weights: list = _spec([1.0, 1.0], "-", "diag(R) on (u_v, u_omega)", low=0.0, length=2,
                             low_open=True)
     lambda_alpha: float = _spec(1.0e-6, "-", "regularisation of alpha", low=0.0, low_open=True)
-    lambda_sigma: float = _spec(100.0, "-", "penalty of the slack sigma (ours; the paper's "
+    lambda_sigma: float = _spec(30.0, "-", "penalty of the slack sigma (ours; the paper's "
                                 "1e6 makes the initial window fit measurement noise exactly)",
                                 low=0.0, low_open=True)
     u_min: list = _spec([-1.0, -1.0], "-", "lower input bound (u_v, u_omega)", length=2)

@@ -129,6 +129,9 @@ class HankelBasis:
             persistently exciting collection is kept instead (0: always replace).
         track: on every other slide, one subspace-iteration step (:meth:`_track`) so that
             the basis follows a moving subspace (DeePC: the pose rows drift with the robot).
+        regressor_rows: with them (rank of them), the basis is the graph of the least-
+            squares predictor of the other rows from these (:meth:`_set_regression_basis`)
+            instead of the leading eigenvectors; the gap test of ``gap`` still applies.
         pinned_rows: rows of g fixed by equality constraints (k of them). The basis is then
             rotated within its span so that only its first k columns have nonzeros there:
             the equalities fix ``z[:k]`` and leave ``z[k:]`` free (a cheap null space).
@@ -138,8 +141,12 @@ class HankelBasis:
 
     def __init__(self, u_depth: int, x_depth: int, x_columns: np.ndarray, rank: int,
                  refresh: int, gap: float = 0.0, track: bool = False,
-                 pinned_rows: np.ndarray | None = None) -> None:
+                 pinned_rows: np.ndarray | None = None,
+                 regressor_rows: np.ndarray | None = None) -> None:
         self.pinned_rows = None if pinned_rows is None else np.asarray(pinned_rows)
+        self.regressor_rows = None if regressor_rows is None else np.asarray(regressor_rows)
+        if self.regressor_rows is not None and self.regressor_rows.size != rank:
+            raise ValueError(f"{self.regressor_rows.size} regressor rows for rank {rank}")
         self.u_depth, self.x_depth = u_depth, x_depth
         self.x_columns = np.asarray(x_columns)
         self.rank, self.refresh, self.gap, self.track = rank, refresh, gap, track
@@ -327,8 +334,37 @@ class HankelBasis:
             if self.last_gap < self.gap:
                 return False
         order = order[: self.rank]
-        self._set_basis(vectors[:, order], values[order])
+        if self.regressor_rows is not None:
+            self._set_regression_basis()
+        else:
+            self._set_basis(vectors[:, order], values[order])
         return True
+
+    def _set_regression_basis(self) -> None:
+        """The graph of the least-squares predictor as the basis (``regressor_rows``).
+
+        With R the regressor rows of g and X the others, the data's least-squares map is
+        ``Phi = G[X, R] G[R, R]^-1`` (from the Gram matrix alone); the basis spans
+        ``{g : g[R] = r, g[X] = Phi r}``. Only the regressors' noise biases ``Phi``; a
+        principal-component basis mixes the noise of every state row into the weakly
+        excited directions.
+        """
+        gram, rows = self.gram, self.regressor_rows
+        others = np.setdiff1d(np.arange(self.rows), rows)
+        g_rr = gram[np.ix_(rows, rows)]
+        g_xr = gram[np.ix_(others, rows)]
+        try:
+            phi = np.linalg.solve(g_rr, g_xr.T).T
+        except np.linalg.LinAlgError:
+            phi = g_xr @ np.linalg.pinv(g_rr)
+        graph = np.zeros((self.rows, rows.size))
+        graph[rows] = np.eye(rows.size)
+        graph[others] = phi
+        basis, _ = np.linalg.qr(graph)
+        metric = basis.T @ gram @ basis
+        values, vectors = np.linalg.eigh(metric)
+        order = np.argsort(values)[::-1]
+        self._set_basis(basis @ vectors[:, order], values[order])
 
     def _track(self) -> bool:
         """One subspace-iteration step towards the leading eigenvectors of G, then the

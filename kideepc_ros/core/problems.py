@@ -407,11 +407,15 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
     x_future = np.arange(x0 + N_DYN * (n_ini + 1), x0 + N_DYN * window)
     one = np.array([n_rows - 1])
 
-    xf = ca.MX.sym("x_future", x_future.size)
+    x_now = x0 + N_DYN * n_ini + np.arange(N_DYN)  # rows of x_dyn at k = 0
+    fitted = settings.initial_velocity == "fitted"
+    nl_rows = np.concatenate([x_now, x_future])
+    xf = ca.MX.sym("x_k", nl_rows.size)
     p_nl = ca.MX.sym("p_nl", N_DYN + N_KIN + N_KIN * horizon)
-    x_dyn0, pose0 = p_nl[:N_DYN], p_nl[N_DYN:N_DYN + N_KIN]
+    x_dyn0 = xf[:N_DYN] if fitted else p_nl[:N_DYN]
+    pose0 = p_nl[N_DYN:N_DYN + N_KIN]
     ref = ca.reshape(p_nl[N_DYN + N_KIN:], N_KIN, horizon)
-    x_dyn = ca.horzcat(x_dyn0, ca.reshape(xf, N_DYN, horizon - 1))
+    x_dyn = ca.horzcat(x_dyn0, ca.reshape(xf[N_DYN:], N_DYN, horizon - 1))
     poses = rollout_kinematics(pose0, x_dyn, settings.sample_time)
     r_nl = ca.vec(ca.diag(sqrt_q) @ (poses - ref))
     nl = ca.Function("pose_residual", [xf, p_nl], [r_nl, ca.densify(ca.jacobian(r_nl, xf))])
@@ -433,14 +437,21 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
                 np.concatenate([zeros_lin, data.past_states[:, N_KIN:].ravel()]),
                 np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
 
+    # Regression basis: every row from the inputs, the state at k = 0 (the current
+    # measurement's sample) and the affine 1: exactly m L + n + 1 regressors.
+    regressors = (np.concatenate([np.arange(N_INPUT * window), x_now, one])
+                  if settings.basis_estimate != "pca" and rank == 2 * window + N_DYN + 1
+                  else None)
     basis = HankelBasis(window, window, np.arange(N_KIN, N_STATE), rank,
                         settings.basis_refresh, settings.basis_gap,
-                        settings.basis_tracking == "on", np.concatenate([u_ini, one]))
-    structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl.expand(), x_future,
+                        settings.basis_tracking == "on", np.concatenate([u_ini, one]),
+                        regressors)
+    structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl.expand(), nl_rows,
                                  lin_rows, lin_weights, con_rows, fill)
 
     def plan_outputs(g, p_nl_sym, p_lin):
-        x_dyn_plan = ca.horzcat(p_nl_sym[:N_DYN],
+        x_dyn_now = g[x_now.tolist()] if fitted else p_nl_sym[:N_DYN]
+        x_dyn_plan = ca.horzcat(x_dyn_now,
                                 ca.reshape(g[x_future.tolist()], N_DYN, horizon - 1))
         pose0_sym = p_nl_sym[N_DYN:N_DYN + N_KIN]
         poses_plan = rollout_kinematics(pose0_sym, x_dyn_plan, settings.sample_time)
@@ -483,6 +494,9 @@ def build_deepc_reduced(settings: ControllerSettings) -> Problem:
                 np.concatenate([data.reference.ravel(), zeros_u, data.past_states.ravel()]),
                 np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
 
+    if settings.basis_estimate == "regression":
+        raise ValueError("basis_estimate: regression needs an LTI behaviour (KiDeePC); "
+                         "DeePC's full state is nonlinear")
     basis = HankelBasis(window, window + 1, np.arange(N_STATE), rank, settings.basis_refresh,
                         settings.basis_gap, settings.basis_tracking != "off",
                         np.concatenate([u_ini, one]))

@@ -50,7 +50,9 @@ class SolveResult:
 
 _QP_OPTIONS = {
     "daqp": {},
-    "qpoases": {"printLevel": "none", "sparse": False},
+    # enableEqualities: (3e)/(3f) are equalities; without it qpOASES' homotopy start failed
+    # ("Initialisation failed") on some steps at lambda_sigma = 30 (measured).
+    "qpoases": {"printLevel": "none", "sparse": False, "enableEqualities": True},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7,
                       "max_iter": 20000, "polish": True}},
 }
