@@ -136,3 +136,19 @@ def test_reduced_form_matches_the_full_form_in_closed_loop(kideepc_run):
     assert reduced["solver_failures"] == exact["solver_failures"] == 0
     assert abs(reduced["mean_error_m"] / exact["mean_error_m"] - 1.0) < 0.02
     assert np.max(np.abs(kideepc_run.inputs - full.inputs)) < 0.05
+
+
+def test_noisy_odometry_stays_near_the_model_based_bound():
+    # Issue 9: 1 cm / 0.01 rad pose and 0.01 m/s / 0.01 rad/s twist noise. With the
+    # paper's lambda_sigma = 1e6 and the full form KiDeePC was ~50x worse than NMPC here.
+    noise = {"pose_noise_std": [0.01, 0.01, 0.01], "twist_noise_std": [0.01, 0.01],
+             "noise_seed": 4}
+    errors = {}
+    for method in ("kideepc", "nmpc"):
+        log = run_closed_loop(load_controller_settings(overrides={"method": method,
+                                                                  "excitation_seed": 4}),
+                              load_sim_settings(overrides=noise), 600)
+        metrics = log.metrics(method)
+        assert metrics["solver_failures"] == 0
+        errors[method] = metrics["mean_error_m"]
+    assert errors["kideepc"] < 2.0 * errors["nmpc"], errors
