@@ -115,3 +115,13 @@ def test_problems_are_not_rebuilt_in_the_loop(monkeypatch):
         plant.step(controller.step(plant.measure()).u)
     assert controller.solves == 20
     assert built == []
+
+
+def test_osqp_on_the_full_form_warns_and_qpoases_is_quiet(capfd):
+    settings = load_controller_settings(overrides={"hankel_form": "full", "qp_solver": "osqp"})
+    with pytest.warns(RuntimeWarning, match="'qp_solver' = osqp"):
+        RecedingHorizonController(settings)
+    capfd.readouterr()
+    _, controller, data = _step_data("kideepc")
+    RtiSolver(controller.problem, "qpoases").solve(controller._w, data, 1)
+    assert "qpOASES" not in capfd.readouterr().out

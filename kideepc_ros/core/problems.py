@@ -2,11 +2,12 @@
 
 Every problem has the form::
 
-    min_w  ||r(w, p)||^2   s.t.  lbg <= g(w, p) <= ubg,   lbw <= w <= ubw
+    min_w  ||r(w, p)||^2 + w' P(p) w   s.t.  lbg <= g(w, p) <= ubg,   lbw <= w <= ubw
 
 with the cost (3a) written as a residual ``r`` (so the same definition serves the full IPOPT
-solve and the Gauss-Newton real-time iteration) and everything that changes from step to step
-(Hankel data, initial window, measured state, reference) in the parameter vector ``p``.
+solve and the Gauss-Newton real-time iteration), an optional quadratic term ``P`` (the
+reduced form's regulariser) and everything that changes from step to step (data, initial
+window, measured state, reference) in the parameter vector ``p``.
 
 Conventions (horizon N, past window T_ini, L = T_ini + N, data window T):
 
@@ -20,8 +21,48 @@ Conventions (horizon N, past window T_ini, L = T_ini + N, data window T):
 
 The slack sigma of (3c) is kept on the initial-window state rows (T_ini + 1 samples) as
 ``sqrt(lambda_sigma) (H_ini alpha - x_ini)`` in the residual, i.e. eliminated in closed form.
-On the future rows it is dropped: with lambda_sigma = 1e6 against Q = 50 its optimum there is
-of order 1e-5 of the prediction and it would only loosen (3c).
+On the future rows it is dropped: its optimum there is small against Q = 50 and it would only
+loosen (3c). lambda_sigma defaults to 30 (ours, the paper has 1e6): with 1e6 the predicted
+initial window must reproduce the measured one, noise included, and under 0.01 m/s odometry
+noise KiDeePC was 50x worse than NMPC; at 30 the fit of the T_ini + 1 noisy samples averages
+the noise and the noise-free error is unchanged (0.0033 m).
+
+Two forms of the Hankel methods (``hankel_form``):
+
+- **full** (the paper's (3c)): decision ``alpha`` with T - L + 1 entries, the Hankel matrices
+  in ``p``. Its size, and the tick, grow with T.
+- **reduced** (default): stack ``D = [H_u; H_x; 1']`` (rows x columns). Every prediction is
+  ``g = D alpha``; the decision is ``z`` in R^r with ``g = B z`` for an orthonormal basis
+  ``B`` (rows x r) of the data's behaviour, kept by
+  :class:`~kideepc_ros.core.data.HankelBasis`. For the min-norm alpha,
+  ``||alpha||^2 = z' (B' D D' B)^-1 z = z' M^-1 z``, so lambda_alpha ||alpha||^2 becomes the
+  quadratic term ``lambda_alpha z' M^-1 z``; (3f) is the last row of g pinned to 1; the
+  cost (3a), the slack rows, (3e), (3g) and the kinematics (3d) are written in g's rows
+  exactly as in the full form. ``p`` holds B and M^-1 (independent of T), never the Hankel,
+  and the Gram matrix behind M follows the sliding window in O(rows^2) a step.
+
+  What the reduction changes: for noise-free data of exact rank r (KiDeePC: m L + n + 1 =
+  73, LTI velocity dynamics) nothing, since the components of alpha in the null space of D
+  only add norm; the closed loop matches the full form within 2 % (tested). With noisy data
+  D has full rank and the full form can fit the initial window with alpha in the noise
+  directions (large alpha, tiny sigma) and predict the noise. The reduced form only
+  represents trajectories in the rank-r behaviour: that is the low-rank (denoised) Hankel
+  approximation, and the projection regulariser ``lambda_p ||(I - Pi) alpha||^2`` of
+  Doerfler, Coulson and Markovsky (2022, "Bridging direct and indirect data-driven control
+  formulations via regularizations and relaxations", IEEE TAC) in its limit lambda_p -> oo
+  with Pi the projection on the rank-r row space: alpha = D' B M^-1 z lies in it by
+  construction. So lambda_alpha now only weighs alpha within the behaviour (its role
+  against overfitting noise is taken by the rank), and sigma takes whatever part of the
+  measured initial window lies outside the behaviour (the noise) instead of alpha absorbing
+  it: that is why sigma's weight had to come down.
+
+  The basis: KiDeePC (``basis_estimate: auto`` = regression) uses the graph of the least-
+  squares predictor of the state rows from the inputs, the state at k = 0 and the 1 (rank
+  m L + n + 1 by construction; only the two noisy regressors bias it, where principal
+  components mix every state row's noise into the weakly excited directions); it is the
+  indirect (SPC-like) end of the same bridge. DeePC (pca) uses the leading eigenvectors of
+  D D' with rank 1.3 (m L + n + 1) (measured, see :func:`~kideepc_ros.core.config.
+  reduced_rank`) and follows its drifting subspace by one subspace-iteration step a slide.
 """
 
 from __future__ import annotations

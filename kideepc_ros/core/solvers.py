@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import io
 import os
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 
 import casadi as ca
@@ -60,21 +62,23 @@ _QP_OPTIONS = {
 
 @contextlib.contextmanager
 def _quiet_stdout():
-    """Silence C-level stdout (qpOASES prints its licence banner when it is created)."""
+    """Silence stdout (qpOASES prints its licence banner when it is created): both the C
+    file descriptor and Python's ``sys.stdout``, which CasADi's messages are routed to."""
     sys.stdout.flush()
-    try:
-        saved = os.dup(1)
-    except OSError:  # no real stdout (e.g. captured): nothing to silence
-        yield
-        return
-    with open(os.devnull, "w") as devnull:
-        os.dup2(devnull.fileno(), 1)
+    with contextlib.redirect_stdout(io.StringIO()):
         try:
+            saved = os.dup(1)
+        except OSError:  # no file descriptor 1: only Python's stdout to silence
             yield
-        finally:
-            _flush_c_stdout()  # C stdio buffers a pipe: flush into /dev/null, not later
-            os.dup2(saved, 1)
-            os.close(saved)
+            return
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            try:
+                yield
+            finally:
+                _flush_c_stdout()  # C stdio buffers a pipe: flush into /dev/null
+                os.dup2(saved, 1)
+                os.close(saved)
 
 
 def _flush_c_stdout() -> None:
@@ -419,6 +423,12 @@ def build_solver(problem: Problem, solver: str, qp_solver: str = "daqp",
     if solver == "rti":
         if problem.lifted is not None:
             return ReducedRtiSolver(problem, qp_solver)
+        if qp_solver == "osqp" and problem.name in ("kideepc", "deepc"):
+            warnings.warn(
+                "parameter 'qp_solver' = osqp with 'hankel_form' = full: the condensed "
+                "Hessian is badly conditioned (about 1e14 at the paper's weights) and OSQP "
+                "failed about half the steps; use qp_solver daqp or hankel_form reduced",
+                RuntimeWarning, stacklevel=2)
         return RtiSolver(problem, qp_solver)
     if solver == "ipopt":
         return IpoptSolver(problem, max_iterations, max_solve_time)
