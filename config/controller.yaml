@@ -25,6 +25,8 @@ controller:
     basis_estimate: auto
     # reduced KiDeePC: x_dyn at k = 0 in the kinematics (3d): measured (3b), or fitted: the prediction g at k = 0 (the data's least-squares estimate from the initial window). [string] unit: -; one of measured|fitted
     initial_velocity: measured
+    # sliding window: a pair (u_k, x_k) with |u|, |v|, |omega| all <= this is not pushed when the last pushed pair was at rest too (a standstill would otherwise flood the window and lose persistency of excitation; rest samples are an equilibrium, so dropping repeats keeps the window a trajectory); 0: push all. [double] unit: -, m/s, rad/s; >= 0.0
+    rest_tolerance: 0.001
     # controller period Ts. [double] unit: s; > 0.0, <= 1.0
     sample_time: 0.05
     # past window T_ini. [integer] unit: samples; >= 1, <= 50

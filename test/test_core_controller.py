@@ -152,3 +152,33 @@ def test_noisy_odometry_stays_near_the_model_based_bound():
         assert metrics["solver_failures"] == 0
         errors[method] = metrics["mean_error_m"]
     assert errors["kideepc"] < 2.0 * errors["nmpc"], errors
+
+
+@pytest.mark.parametrize(("tolerance", "keeps_excitation"), [(1e-3, True), (0.0, False)])
+def test_standstill_does_not_flood_the_data_window(tolerance, keeps_excitation):
+    from kideepc_ros.core.reference import TimedPath
+
+    # A short straight path from where the collection leaves the robot, then its final
+    # pose held: the robot stands for longer than the data window T = 150.
+    settings = load_controller_settings(overrides={"rest_tolerance": tolerance})
+    controller = RecedingHorizonController(settings)
+    plant = SimulatedUGV(load_sim_settings())
+    times = np.arange(0.0, 6.0, 0.5)
+    path = TimedPath.from_waypoints(times, np.column_stack([0.2 * times, 0.0 * times]))
+    for _ in range(settings.data_length):
+        plant.step(controller.step(plant.measure()).u)
+    controller.set_reference(path, anchor=True)
+    results = []
+    for _ in range(600):
+        results.append(controller.step(plant.measure()))
+        plant.step(results[-1].u)
+    assert all(r.success for r in results)
+    assert np.max(np.abs(plant.state[3:])) < 1e-3  # at rest
+    # Excitation left in the window: the smallest singular value of H_{L+n}(u) (the
+    # relative rank test of pe_rank counts the ~1e-8 commands at rest as exciting).
+    from kideepc_ros.core.data import hankel
+
+    smallest = np.linalg.svd(hankel(controller.data.inputs, controller.pe_order),
+                             compute_uv=False)[-1]
+    assert bool(smallest > 1e-4) is keeps_excitation, smallest  # measured ~7e-4, ~2e-6
+    assert (controller.rest_skips > 0) is keeps_excitation

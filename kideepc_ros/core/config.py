@@ -81,6 +81,13 @@ class ControllerSettings:
                                   "kinematics (3d): measured (3b), or fitted: the prediction "
                                   "g at k = 0 (the data's least-squares estimate from the "
                                   "initial window)", choices=("measured", "fitted"))
+    rest_tolerance: float = _spec(1e-3, "-, m/s, rad/s", "sliding window: a pair (u_k, x_k) "
+                                  "with |u|, |v|, |omega| all <= this is not pushed when the "
+                                  "last pushed pair was at rest too (a standstill would "
+                                  "otherwise flood the window and lose persistency of "
+                                  "excitation; rest samples are an equilibrium, so dropping "
+                                  "repeats keeps the window a trajectory); 0: push all",
+                                  low=0.0)
     sample_time: float = _spec(0.05, "s", "controller period Ts", low=0.0, high=1.0,
                                low_open=True)
     t_ini: int = _spec(5, "samples", "past window T_ini", low=1, high=50)

@@ -115,6 +115,9 @@ class RecedingHorizonController:
         self.consecutive_failures = 0
         self.failures = 0
         self.solves = 0
+        self.rest_skips = 0
+        """Tracking pairs not pushed into the data window: repeats of rest."""
+        self._last_pushed_resting = False
 
     # ----------------------------------------------------------------------------- inputs
     def set_reference(self, reference: TimedPath, anchor: bool = False) -> None:
@@ -153,8 +156,10 @@ class RecedingHorizonController:
         state = self.unwrap(state)
         if self._pending is not None:
             u_prev, x_prev = self._pending
-            if self.phase == COLLECTING or self.settings.hankel_update == "sliding":
+            if self.phase == COLLECTING:
                 self.data.push(u_prev, x_prev)
+            elif self.settings.hankel_update == "sliding":
+                self._push_unless_resting(u_prev, x_prev)
             self.recent.push(u_prev, x_prev)
         if self._resync_needed:
             self._resync_needed -= 1
@@ -177,6 +182,24 @@ class RecedingHorizonController:
         self._pending = (result.u.copy(), state)
         result.work_time = time.perf_counter() - start
         return result
+
+    def _push_unless_resting(self, u: np.ndarray, x: np.ndarray) -> None:
+        """Push a tracking pair into the data window, except a repeat of rest.
+
+        At rest (``|u|``, ``|v|``, ``|omega|`` <= ``rest_tolerance``) the pair is the
+        equilibrium ``x_dyn = 0, u = 0`` (and a constant pose): a run of them is a
+        trajectory, and so is the run shortened to one pair. Dropping the repeats keeps the
+        window a trajectory of the system while a standstill no longer replaces the
+        exciting data (:attr:`rest_skips` counts them).
+        """
+        tolerance = self.settings.rest_tolerance
+        resting = bool(tolerance > 0.0 and np.max(np.abs(u)) <= tolerance
+                       and np.max(np.abs(x[N_KIN:])) <= tolerance)
+        if resting and self._last_pushed_resting:
+            self.rest_skips += 1
+            return
+        self.data.push(u, x)
+        self._last_pushed_resting = resting
 
     def _start_tracking(self, state: np.ndarray) -> None:
         self.phase = TRACKING

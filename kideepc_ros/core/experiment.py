@@ -48,12 +48,16 @@ class ClosedLoopLog:
     collection_inputs: np.ndarray
     build_time: float
     excitation: dict
+    window_excitation: dict | None = None
 
     def metrics(self, method: str) -> dict:
-        """The ``metrics.json`` record of this run (plus the collection's PE check)."""
+        """The ``metrics.json`` record of this run (plus the collection's PE check and, as
+        ``window_excitation``, that of the data window at the end of the run)."""
         record = summarize(method, self.state[:, :2], self.reference[:, :2], self.inputs,
                            ~self.success, self.solve_time)
         record["excitation"] = self.excitation
+        if self.window_excitation is not None:
+            record["window_excitation"] = self.window_excitation
         return record
 
 
@@ -87,6 +91,9 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
     time, state, ref, u, success, solve, qp, work = (np.array(c) for c in
                                                      zip(*rows, strict=True))
     collection_inputs = np.array(collection)
+    rank, required = controller.pe_rank()
+    window = {"order": controller.pe_order, "rank": rank, "required": required,
+              "persistently_exciting": rank >= required, "rest_skips": controller.rest_skips}
     return ClosedLoopLog(time, state, ref, u, success.astype(bool), solve, qp, work,
                          collection_inputs, controller.build_time,
-                         excitation_report(collection_inputs, controller.pe_order))
+                         excitation_report(collection_inputs, controller.pe_order), window)
