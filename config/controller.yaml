@@ -14,6 +14,22 @@ controller:
     qp_solver: daqp
     # sliding: Hankel from the last T samples (Algorithm 1); fixed: offline data only. [string] unit: -; one of sliding|fixed
     hankel_update: sliding
+    # reduced: decision z in the rank-r basis of [H_u; H_x; 1'] (size independent of T; ours); full: alpha with T - L + 1 entries (the paper's (3c)). [string] unit: -; one of reduced|full
+    hankel_form: reduced
+    # rank r of the reduced form; 0: m L + n + 1 for KiDeePC (n = 2, exact), 1.3 (m L + n + 1) for DeePC (n = 5, measured). [integer] unit: -; >= 0, <= 2000
+    hankel_rank: 0
+    # reduced form: slides of the data window between eigendecompositions of D D' (the metric follows every slide; 0: never). [integer] unit: samples; >= 0, <= 100000
+    basis_refresh: 100
+    # reduced form: a refresh replaces the basis only if the window's eigenvalues have the gap lambda_r >= basis_gap lambda_(r+1) (weakly exciting noisy data keeps the old basis; 0: always). [double] unit: -; >= 0.0
+    basis_gap: 100.0
+    # reduced form: on: one subspace-iteration step of the basis every slide; auto: on for DeePC (its pose rows drift with the robot), off for KiDeePC (LTI: the behaviour's subspace does not move). [string] unit: -; one of auto|on|off
+    basis_tracking: auto
+    # reduced form: pca: leading eigenvectors of D D'; regression: graph of the least-squares predictor of the states from the inputs, the state at k = 0 and 1 (needs rank m L + n + 1); auto: regression for KiDeePC, pca for DeePC. [string] unit: -; one of auto|pca|regression
+    basis_estimate: auto
+    # reduced KiDeePC: x_dyn at k = 0 in the kinematics (3d): measured (3b), or fitted: the prediction g at k = 0 (the data's least-squares estimate from the initial window). [string] unit: -; one of measured|fitted
+    initial_velocity: measured
+    # sliding window: a pair (u_k, x_k) with |u|, |v|, |omega| all <= this is not pushed when the last pushed pair was at rest too (a standstill would otherwise flood the window and lose persistency of excitation; rest samples are an equilibrium, so dropping repeats keeps the window a trajectory); 0: push all. [double] unit: -, m/s, rad/s; >= 0.0
+    rest_tolerance: 0.001
     # controller period Ts. [double] unit: s; > 0.0, <= 1.0
     sample_time: 0.05
     # past window T_ini. [integer] unit: samples; >= 1, <= 50
@@ -28,8 +44,8 @@ controller:
     r_weights: [1.0, 1.0]
     # regularisation of alpha. [double] unit: -; > 0.0
     lambda_alpha: 1.0e-6
-    # penalty of the slack sigma. [double] unit: -; > 0.0
-    lambda_sigma: 1.0e+6
+    # penalty of the slack sigma (ours; the paper's 1e6 makes the initial window fit measurement noise exactly). [double] unit: -; > 0.0
+    lambda_sigma: 30.0
     # lower input bound (u_v, u_omega). [double[]] unit: -
     u_min: [-1.0, -1.0]
     # upper input bound (u_v, u_omega). [double[]] unit: -

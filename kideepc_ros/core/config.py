@@ -64,6 +64,40 @@ class ControllerSettings:
     hankel_update: str = _spec("sliding", "-", "sliding: Hankel from the last T samples "
                                "(Algorithm 1); fixed: offline data only",
                                choices=("sliding", "fixed"))
+    hankel_form: str = _spec("reduced", "-", "reduced: decision z in the rank-r basis of "
+                             "[H_u; H_x; 1'] (size independent of T; ours); full: alpha with "
+                             "T - L + 1 entries (the paper's (3c))",
+                             choices=("reduced", "full"))
+    hankel_rank: int = _spec(0, "-", "rank r of the reduced form; 0: m L + n + 1 for KiDeePC "
+                             "(n = 2, exact), 1.3 (m L + n + 1) for DeePC (n = 5, measured)",
+                             low=0, high=2000)
+    basis_refresh: int = _spec(100, "samples", "reduced form: slides of the data window "
+                               "between eigendecompositions of D D' (the metric follows every "
+                               "slide; 0: never)", low=0, high=100000)
+    basis_gap: float = _spec(100.0, "-", "reduced form: a refresh replaces the basis only "
+                             "if the window's eigenvalues have the gap lambda_r >= basis_gap "
+                             "lambda_(r+1) (weakly exciting noisy data keeps the old basis; "
+                             "0: always)", low=0.0)
+    basis_tracking: str = _spec("auto", "-", "reduced form: on: one subspace-iteration step "
+                                "of the basis every slide; auto: on for DeePC (its pose rows "
+                                "drift with the robot), off for KiDeePC (LTI: the behaviour's "
+                                "subspace does not move)", choices=("auto", "on", "off"))
+    basis_estimate: str = _spec("auto", "-", "reduced form: pca: leading eigenvectors of "
+                                "D D'; regression: graph of the least-squares predictor of "
+                                "the states from the inputs, the state at k = 0 and 1 (needs "
+                                "rank m L + n + 1); auto: regression for KiDeePC, pca for "
+                                "DeePC", choices=("auto", "pca", "regression"))
+    initial_velocity: str = _spec("measured", "-", "reduced KiDeePC: x_dyn at k = 0 in the "
+                                  "kinematics (3d): measured (3b), or fitted: the prediction "
+                                  "g at k = 0 (the data's least-squares estimate from the "
+                                  "initial window)", choices=("measured", "fitted"))
+    rest_tolerance: float = _spec(1e-3, "-, m/s, rad/s", "sliding window: a pair (u_k, x_k) "
+                                  "with |u|, |v|, |omega| all <= this is not pushed when the "
+                                  "last pushed pair was at rest too (a standstill would "
+                                  "otherwise flood the window and lose persistency of "
+                                  "excitation; rest samples are an equilibrium, so dropping "
+                                  "repeats keeps the window a trajectory); 0: push all",
+                                  low=0.0)
     sample_time: float = _spec(0.05, "s", "controller period Ts", low=0.0, high=1.0,
                                low_open=True)
     t_ini: int = _spec(5, "samples", "past window T_ini", low=1, high=50)
@@ -75,8 +109,9 @@ class ControllerSettings:
     r_weights: list[float] = _spec([1.0, 1.0], "-", "diag(R) on (u_v, u_omega)", low=0.0, length=2,
                             low_open=True)
     lambda_alpha: float = _spec(1.0e-6, "-", "regularisation of alpha", low=0.0, low_open=True)
-    lambda_sigma: float = _spec(1.0e6, "-", "penalty of the slack sigma", low=0.0,
-                                low_open=True)
+    lambda_sigma: float = _spec(30.0, "-", "penalty of the slack sigma (ours; the paper's "
+                                "1e6 makes the initial window fit measurement noise exactly)",
+                                low=0.0, low_open=True)
     u_min: list[float] = _spec([-1.0, -1.0], "-", "lower input bound (u_v, u_omega)", length=2)
     u_max: list[float] = _spec([1.0, 1.0], "-", "upper input bound (u_v, u_omega)", length=2)
     x_dyn_min: list[float] = _spec([0.0, -1.0], "m/s, rad/s", "lower bound on (v, omega)", length=2)
@@ -388,6 +423,35 @@ def min_data_length(settings: ControllerSettings) -> int:
     return 3 * pe_order(settings) - 1
 
 
+def hankel_shape(settings: ControllerSettings) -> tuple[int, int]:
+    """(rows, columns) of the stacked data matrix ``[H_u; H_x; 1']`` of a Hankel method.
+
+    KiDeePC: H_u and H_xdyn of depth L, T - L + 1 columns; DeePC: H_u of depth L and the full
+    state of depth L + 1, T - L columns.
+    """
+    window = settings.window
+    if settings.method == "deepc":
+        return 2 * window + 5 * (window + 1) + 1, settings.data_length - window
+    return 4 * window + 1, settings.data_length - window + 1
+
+
+def reduced_rank(settings: ControllerSettings) -> int:
+    """Rank r of the reduced form: ``hankel_rank``, or by default (``hankel_rank: 0``):
+
+    - KiDeePC: ``m L + n + 1`` (n = 2): the exact rank of ``[H_u; H_xdyn; 1']`` for the LTI
+      velocity dynamics, so the reduced problem equals the full one on noise-free data.
+    - DeePC: ``1.3 (m L + n + 1)`` (n = 5), at most the number of columns. The full-state
+      system is nonlinear (the poses), its Hankel has no exact low rank. Measured (1000
+      tracking steps, noise-free, basis tracking on): r = 76 (the LTI bound) 1.34 m,
+      90: 0.17 m, 100: 0.15 m, 115 (every column at T = 150): 0.32 m, full form 0.19 m.
+    """
+    if settings.hankel_rank:
+        return settings.hankel_rank
+    if settings.method == "deepc":
+        return min(round(1.3 * (2 * settings.window + 5 + 1)), hankel_shape(settings)[1])
+    return 2 * settings.window + 2 + 1
+
+
 def validate(settings: Any) -> Any:
     """Check every field of ``settings`` in place; return it. Raises :class:`ConfigError`."""
     for f in field_specs(type(settings)):
@@ -408,6 +472,14 @@ def validate(settings: Any) -> Any:
                 f"with t_ini={settings.t_ini}, horizon={settings.horizon} (persistency of "
                 f"excitation of order L + n needs T >= 3 (L + n) - 1); got "
                 f"{settings.data_length}")
+        if settings.method != "nmpc" and settings.hankel_form == "reduced":
+            rows, columns = hankel_shape(settings)
+            rank = reduced_rank(settings)
+            if rank > min(rows, columns):
+                raise ConfigError(
+                    f"parameter 'hankel_rank' = {rank} must be <= {min(rows, columns)} "
+                    f"(rows {rows}, columns {columns} of [H_u; H_x; 1'] for method "
+                    f"'{settings.method}')")
         for i in range(2):
             lo = settings.excitation_offset[i] - settings.excitation_amplitude[i]
             hi = settings.excitation_offset[i] + settings.excitation_amplitude[i]

@@ -114,12 +114,17 @@ class RecedingHorizonController:
         self._resync_needed = 0
         self._heading: float | None = None
         self._w = self.problem.initial_guess.copy()
+        self._offsets = np.arange(settings.horizon + 1)
+        self._reference_cache: tuple | None = None
         self._solved_once = False
         self._plan: np.ndarray | None = None
         self._plan_age = 0
         self.consecutive_failures = 0
         self.failures = 0
         self.solves = 0
+        self.rest_skips = 0
+        """Tracking pairs not pushed into the data window: repeats of rest."""
+        self._last_pushed_resting = False
 
     # ----------------------------------------------------------------------------- inputs
     def set_reference(self, reference: TimedPath, anchor: bool = False) -> None:
@@ -188,9 +193,7 @@ class RecedingHorizonController:
         if self._pending is not None:
             u_prev, x_prev, on_grid = self._pending
             if on_grid and (self.phase == COLLECTING or self.settings.hankel_update == "sliding"):
-                self.data.push(u_prev, x_prev)
-                if self.columns is not None:
-                    self.columns.push(u_prev, x_prev, joined=self._joins)
+                self._record(u_prev, x_prev)
             self._joins = on_grid
             self.recent.push(u_prev, x_prev)
         else:
@@ -226,6 +229,28 @@ class RecedingHorizonController:
         result.work_time = time.perf_counter() - start
         return result
 
+    def _record(self, u: np.ndarray, x: np.ndarray) -> None:
+        """Push a pair into the data window (samples and Hankel columns), except, while
+        tracking, a repeat of rest.
+
+        At rest (``|u|``, ``|v|``, ``|omega|`` <= ``rest_tolerance``) the pair is the
+        equilibrium ``x_dyn = 0, u = 0`` (and a constant pose): a run of them is a
+        trajectory, and so is the run shortened to one pair. Dropping the repeats keeps the
+        window a trajectory of the system while a standstill no longer replaces the
+        exciting data (:attr:`rest_skips` counts them).
+        """
+        tolerance = self.settings.rest_tolerance
+        resting = bool(self.phase != COLLECTING and tolerance > 0.0
+                       and np.max(np.abs(u)) <= tolerance
+                       and np.max(np.abs(x[N_KIN:])) <= tolerance)
+        if resting and self._last_pushed_resting:
+            self.rest_skips += 1
+            return
+        self.data.push(u, x)
+        if self.columns is not None:
+            self.columns.push(u, x, joined=self._joins)
+        self._last_pushed_resting = resting
+
     def _start_tracking(self, state: np.ndarray) -> None:
         self.phase = TRACKING
         self.reference = (self._base_reference.anchored(state[:N_KIN]) if self._anchor
@@ -233,8 +258,28 @@ class RecedingHorizonController:
         self._reference_start = 0
 
     def _reference_at(self, offset: int | np.ndarray) -> np.ndarray:
+        if offset is self._offsets:  # k = 0..N: consecutive samples, from the block cache
+            return self._reference_block(self.tracking_step - self._reference_start,
+                                         offset.size)
         index = self.tracking_step - self._reference_start + np.asarray(offset)
         return self.reference.poses(index * self.settings.sample_time)
+
+    _REFERENCE_BLOCK = 512
+
+    def _reference_block(self, first: int, count: int) -> np.ndarray:
+        """Poses at sample indices first..first+count-1, interpolated 512 samples at a time
+        (the reference is sampled on the controller's grid; one interpolation serves many
+        steps)."""
+        cache = self._reference_cache
+        if (cache is None or cache[0] is not self.reference or first < cache[1]
+                or first + count > cache[1] + len(cache[2])):
+            start = first
+            indices = np.arange(start, start + max(count, self._REFERENCE_BLOCK))
+            cache = (self.reference, start,
+                     self.reference.poses(indices * self.settings.sample_time))
+            self._reference_cache = cache
+        offset = first - cache[1]
+        return cache[2][offset:offset + count].copy()
 
     def _last_pose(self) -> np.ndarray:
         pending = self._pending[1] if self._pending is not None else self.recent.states[-1]
@@ -242,9 +287,9 @@ class RecedingHorizonController:
 
     def _track(self, state: np.ndarray) -> StepResult:
         settings = self.settings
-        horizon = settings.horizon
         window = self.data  # frozen after collection when hankel_update is fixed
-        reference_window = self._reference_at(np.arange(1, horizon + 1))
+        references = self._reference_at(self._offsets)  # k = 0..N in one interpolation
+        reference_window = references[1:]
         data = StepData(window.inputs, window.states, self.recent.inputs,
                         np.vstack([self.recent.states, state]), reference_window, self.columns)
         iterations = settings.gn_iterations if self._solved_once else settings.warmup_iterations
@@ -254,7 +299,7 @@ class RecedingHorizonController:
         result = StepResult(np.zeros(N_INPUT), TRACKING, solved=True, status=solution.status,
                             iterations=solution.iterations, solve_time=solution.solve_time,
                             qp_time=solution.qp_time,
-                            reference_pose=self._reference_at(0),
+                            reference_pose=references[0],
                             reference_window=reference_window, tracking_step=self.tracking_step)
         if solution.success:
             u_plan, poses, slack = self._evaluate_plan(solution.w, p)
@@ -271,13 +316,14 @@ class RecedingHorizonController:
             result.success = False
             result.fallback = True
             result.u = self._fallback_command()
-        if self.problem.shift_decision:
-            self._w = shift_plan(self._w, N_INPUT)
+        self._w = self.problem.warm_start(self._w)
         return result
 
     def _evaluate_plan(self, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                                      float]:
         """Planned inputs (2, N), poses (N + 1, 3) and slack norm at the solution."""
+        if self.problem.lifted is not None:  # g = B z in numpy, then a small g-space plan
+            return self.problem.lifted.plan_values(w)
         plan = self._plan_function
         plan.inputs[0][:] = w
         plan.inputs[1][:] = p

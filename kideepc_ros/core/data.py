@@ -139,3 +139,324 @@ class ColumnWindow:
         n_state = self._tail_x.shape[1]
         return self.states.reshape(depth, n_state, columns)[:, components, :].reshape(
             -1, columns)
+
+
+class HankelBasis:
+    """Low-rank basis of the stacked data matrix ``D = [H_u; H_x; 1']``, kept as T slides.
+
+    Column j of D stacks ``inputs[j : j + u_depth]``, ``states[j : j + x_depth, x_columns]``
+    (both sample-major, as :func:`hankel`) and a 1 (the affine row of (3f)); D has
+    ``T - max(u_depth, x_depth) + 1`` columns. Only its Gram matrix ``G = D D'`` and its
+    cross-Gram ``C = sum_j d_{j+1} d_j'`` (rows x rows) are stored, never D. When the window
+    slides by one sample, G gains the new last column's outer product and loses the dropped
+    first column's, C likewise: O(rows^2) whatever T (applied lazily, in one matrix product
+    when G is next needed).
+
+    The basis ``B`` (rows x rank, orthonormal) is the leading eigenvectors of ``G``,
+    computed when it is first built and then every ``refresh`` slides (an
+    eigendecomposition, O(rows^3)), gated by ``gap``; with ``track`` a subspace-iteration
+    step follows G on every other slide. Between basis changes only the metric
+    ``M = B' G B`` follows the data, as ``M^-1`` by two Sherman-Morrison updates a slide
+    (O(rank^2)), and ``B' C B`` likewise. With ``g = B z``::
+
+        min ||alpha||^2  s.t.  B' D alpha = z    equals    z' M^-1 z,
+
+    so ``z' M^-1 z`` is the exact min-norm ``||alpha||^2`` of the projected predictor for any
+    orthonormal B, and the usual ``g' (D D')^+ g`` when B spans the range of D.
+
+    Args:
+        u_depth: block rows of the input Hankel.
+        x_depth: block rows of the state Hankel.
+        x_columns: state components in the state Hankel.
+        rank: r, the number of basis vectors.
+        refresh: slides between eigendecompositions (0: only when first built).
+        gap: a refresh replaces the basis only if ``lambda_r >= gap * lambda_{r+1}`` for
+            the window's eigenvalues: the data must show a clear rank-r behaviour. Noisy,
+            weakly exciting closed-loop data (a smooth tracking input) does not, and its
+            leading eigenvectors would mix noise into the basis; the basis learnt from the
+            persistently exciting collection is kept instead (0: always replace).
+        track: on every other slide, one subspace-iteration step (:meth:`_track`) so that
+            the basis follows a moving subspace (DeePC: the pose rows drift with the robot).
+        regressor_rows: with them (rank of them), the basis is the graph of the least-
+            squares predictor of the other rows from these (:meth:`_set_regression_basis`)
+            instead of the leading eigenvectors; the gap test of ``gap`` still applies.
+        pinned_rows: rows of g fixed by equality constraints (k of them). The basis is then
+            rotated within its span so that only its first k columns have nonzeros there:
+            the equalities fix ``z[:k]`` and leave ``z[k:]`` free (a cheap null space).
+    """
+
+    _MAX_PENDING = 128
+
+    def __init__(self, u_depth: int, x_depth: int, x_columns: np.ndarray, rank: int,
+                 refresh: int, gap: float = 0.0, track: bool = False,
+                 pinned_rows: np.ndarray | None = None,
+                 regressor_rows: np.ndarray | None = None) -> None:
+        self.pinned_rows = None if pinned_rows is None else np.asarray(pinned_rows)
+        self.regressor_rows = None if regressor_rows is None else np.asarray(regressor_rows)
+        if self.regressor_rows is not None and self.regressor_rows.size != rank:
+            raise ValueError(f"{self.regressor_rows.size} regressor rows for rank {rank}")
+        self.u_depth, self.x_depth = u_depth, x_depth
+        self.x_columns = np.asarray(x_columns)
+        self.rank, self.refresh, self.gap, self.track = rank, refresh, gap, track
+        self.last_gap = float("nan")
+        """``lambda_r / lambda_{r+1}`` at the last gated refresh."""
+        self.rows: int | None = None
+        self.basis: np.ndarray | None = None
+        self.metric_inverse: np.ndarray | None = None
+        self.eigenvalues: np.ndarray | None = None
+        self.version = 0
+        """Incremented whenever ``basis`` changes."""
+        self.rebuilds = 0
+        self.metric_resets = 0
+        self._gram: np.ndarray | None = None
+        self._cross: np.ndarray | None = None
+        self._pending: list[tuple[np.ndarray, ...]] = []
+        self._cross_r: np.ndarray | None = None
+        self._b_last: np.ndarray | None = None
+        self._count: int | None = None
+        self._first: np.ndarray | None = None
+        self._last: np.ndarray | None = None
+        self._since_refresh = 0
+
+    # ------------------------------------------------------------------------- data
+    def column(self, inputs: np.ndarray, states: np.ndarray, j: int) -> np.ndarray:
+        """Column j of D."""
+        return np.concatenate([inputs[j:j + self.u_depth].ravel(),
+                               states[j:j + self.x_depth][:, self.x_columns].ravel(), [1.0]])
+
+    def matrix(self, inputs: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """The whole D (rows x columns), O(T); used on a rebuild and in tests."""
+        columns = len(inputs) - max(self.u_depth, self.x_depth) + 1
+        hu = hankel(inputs[: self.u_depth + columns - 1], self.u_depth)
+        hx = hankel(states[: self.x_depth + columns - 1][:, self.x_columns], self.x_depth)
+        return np.vstack([hu, hx, np.ones((1, columns))])
+
+    def _materialise(self) -> None:
+        if not self._pending:
+            return
+        new, old, second, last = (np.array(c).T for c in zip(*self._pending, strict=True))
+        self._gram += new @ new.T - old @ old.T
+        self._cross += new @ last.T - second @ old.T
+        self._pending.clear()
+
+    @property
+    def gram(self) -> np.ndarray:
+        """``G = D D'`` of the current window."""
+        self._materialise()
+        return self._gram
+
+    @property
+    def cross(self) -> np.ndarray:
+        """``C = sum_j d_{j+1} d_j'`` over consecutive columns of the current window."""
+        self._materialise()
+        return self._cross
+
+    # ----------------------------------------------------------------------- update
+    def update(self, inputs: np.ndarray, states: np.ndarray, count: int | None,
+               warm: np.ndarray | None = None) -> tuple[bool, np.ndarray | None]:
+        """Follow a window of samples.
+
+        Args:
+            inputs, states: the data window (T, m) and (T, n), oldest first.
+            count: pushes since the window was created (:attr:`SlidingWindow.count`).
+                One more than at the last call: incremental update; equal: nothing to do;
+                otherwise (or None) D is rebuilt from the window, O(T).
+            warm: a decision ``z`` of the previous data (or None).
+
+        Returns:
+            (the basis changed, ``warm`` carried over to the current data). After a slide
+            it is the full form's warm start: the previous min-norm
+            ``alpha = D' B M^-1 z`` applied to the slid Hankel, ``g = D_new alpha``,
+            projected on the basis; after a basis change without a slide, ``B' B_old z``.
+        """
+        if count is not None and count == self._count:
+            return False, warm
+        if count is not None and self._count is not None and count == self._count + 1:
+            self._count = count
+            columns = len(inputs) - max(self.u_depth, self.x_depth) + 1
+            return self._slide(self.column(inputs, states, columns - 1),
+                               self.column(inputs, states, 0), warm)
+        self._count = count
+        return self._rebuild_keeping(self.matrix(inputs, states), warm)
+
+    def follow(self, window: ColumnWindow,
+               warm: np.ndarray | None = None) -> tuple[bool, np.ndarray | None]:
+        """Follow a :class:`ColumnWindow` (columns of on-grid trajectories) as
+        :meth:`update` follows a window of samples: a new column is one slide."""
+        if window.count == self._count:
+            return False, warm
+        if self._count is not None and window.count == self._count + 1:
+            self._count = window.count
+            return self._slide(self.stacked(window, -1), self.stacked(window, 0), warm)
+        self._count = window.count
+        return self._rebuild_keeping(self.stacked_matrix(window), warm)
+
+    def stacked(self, window: ColumnWindow, j: int) -> np.ndarray:
+        """Column j of D from a column window."""
+        n_state = window.states.shape[0] // window.depth
+        states = window.states[:, j].reshape(window.depth, n_state)[: self.x_depth]
+        return np.concatenate([window.inputs[:, j], states[:, self.x_columns].ravel(), [1.0]])
+
+    def stacked_matrix(self, window: ColumnWindow) -> np.ndarray:
+        """The whole D from a column window (rows x C)."""
+        n_state = window.states.shape[0] // window.depth
+        columns = window.states.shape[1]
+        states = window.states.reshape(window.depth, n_state, columns)[: self.x_depth]
+        return np.vstack([window.inputs, states[:, self.x_columns, :].reshape(-1, columns),
+                          np.ones((1, columns))])
+
+    def _rebuild_keeping(self, d: np.ndarray,
+                         warm: np.ndarray | None) -> tuple[bool, np.ndarray | None]:
+        old = self.basis
+        changed = self._rebuild(d)
+        if warm is not None and changed and old is not None and old.shape == self.basis.shape:
+            warm = self.basis.T @ (old @ warm)
+        return changed, warm
+
+    def _slide(self, new: np.ndarray, second: np.ndarray,
+               warm: np.ndarray | None) -> tuple[bool, np.ndarray | None]:
+        """D loses its first column and gains ``new``; ``second`` is its new first."""
+        old, last = self._first, self._last
+        self._first, self._last = second, new
+        self._since_refresh += 1
+        refresh = bool(self.refresh) and self._since_refresh >= self.refresh
+        if refresh or self.track:
+            # The basis may change: carry the warm start in the rows of g.
+            shifted = None
+            if warm is not None:
+                y = self.basis @ (self.metric_inverse @ warm)
+                shifted = self.cross @ y + new * float(last @ y)
+            self._pending.append((new, old, second, last))
+            self._materialise()
+            changed = self._diagonalise(gated=True) if refresh else self._track()
+            if not changed:
+                self._recompute_metric()
+            return changed, None if shifted is None else self.basis.T @ shifted
+        b_new, b_old, b_second = (self.basis.T @ np.column_stack([new, old, second])).T
+        minv = self.metric_inverse
+        if warm is not None:
+            y = minv @ warm
+            warm = self._cross_r @ y + b_new * float(self._b_last @ y)
+        self._cross_r += (np.column_stack([b_new, -b_second])
+                          @ np.vstack([self._b_last, b_old]))
+        self._b_last = b_new
+        self._pending.append((new, old, second, last))
+        if len(self._pending) >= self._MAX_PENDING:
+            self._materialise()
+        # Woodbury for M + b_new b_new' - b_old b_old': one rank-2 update of M^-1.
+        u = np.column_stack([b_new, b_old])
+        mu = minv @ u
+        capacitance = u.T @ mu
+        capacitance[0, 0] += 1.0
+        capacitance[1, 1] -= 1.0
+        determinant = capacitance[0, 0] * capacitance[1, 1] - capacitance[0, 1] ** 2
+        # M' stays positive definite iff 1 + b_new' M^-1 b_new > 0 (always) and the
+        # downdate keeps it so: det(C) < 0 with C = diag(1, -1) + U' M^-1 U.
+        if determinant >= -1e-12 * max(1.0, abs(capacitance[0, 0])):
+            self.metric_resets += 1  # rounding would lose definiteness: recompute
+            self._recompute_metric()
+            return False, warm
+        inverse = np.array([[capacitance[1, 1], -capacitance[0, 1]],
+                            [-capacitance[0, 1], capacitance[0, 0]]]) / determinant
+        minv -= mu @ inverse @ mu.T
+        return False, warm
+
+    def _rebuild(self, d: np.ndarray) -> bool:
+        self.rows = d.shape[0]
+        self._gram = d @ d.T
+        self._cross = d[:, 1:] @ d[:, :-1].T
+        self._pending.clear()
+        self._first, self._last = d[:, 0].copy(), d[:, -1].copy()
+        self.rebuilds += 1
+        if self.basis is not None and self.basis.shape[0] == self.rows:
+            # Keep the basis (a warm start expressed in it stays valid); only the metric
+            # follows the data, as between refreshes.
+            self._recompute_metric()
+            return False
+        self._diagonalise()
+        return True
+
+    # ------------------------------------------------------------------------ basis
+    def _set_basis(self, basis: np.ndarray, eigenvalues: np.ndarray) -> None:
+        self.eigenvalues = eigenvalues
+        floor = max(eigenvalues[0], 1.0) * 1e-12
+        metric_inverse = np.diag(1.0 / np.maximum(eigenvalues, floor))
+        if self.pinned_rows is not None and self.pinned_rows.size:
+            # Rotate within the span so that only the first k coordinates reach the pinned
+            # rows: B[pinned] Q = [R', 0]. The span, and so the problem, is unchanged.
+            q, _ = np.linalg.qr(basis[self.pinned_rows].T, mode="complete")
+            basis = basis @ q
+            metric_inverse = q.T @ metric_inverse @ q
+        self.basis = np.ascontiguousarray(basis)
+        self.metric_inverse = metric_inverse
+        self._basis_moved()
+        self.version += 1
+
+    def _basis_moved(self) -> None:
+        self._cross_r = self.basis.T @ self.cross @ self.basis
+        self._b_last = self.basis.T @ self._last
+
+    def _diagonalise(self, gated: bool = False) -> bool:
+        """Take the leading eigenvectors of G as the basis; returns True if it did.
+
+        ``gated``: keep the current basis unless G has a spectral gap at the rank,
+        ``lambda_r >= gap * lambda_{r+1}`` (the window holds a clear rank-r behaviour).
+        """
+        values, vectors = np.linalg.eigh(self.gram)
+        order = np.argsort(values)[::-1]
+        self._since_refresh = 0
+        if gated:
+            below = values[order[self.rank]] if order.size > self.rank else 0.0
+            self.last_gap = values[order[self.rank - 1]] / max(below, 1e-300)
+            if self.last_gap < self.gap:
+                return False
+        order = order[: self.rank]
+        if self.regressor_rows is not None:
+            self._set_regression_basis()
+        else:
+            self._set_basis(vectors[:, order], values[order])
+        return True
+
+    def _set_regression_basis(self) -> None:
+        """The graph of the least-squares predictor as the basis (``regressor_rows``).
+
+        With R the regressor rows of g and X the others, the data's least-squares map is
+        ``Phi = G[X, R] G[R, R]^-1`` (from the Gram matrix alone); the basis spans
+        ``{g : g[R] = r, g[X] = Phi r}``. Only the regressors' noise biases ``Phi``; a
+        principal-component basis mixes the noise of every state row into the weakly
+        excited directions.
+        """
+        gram, rows = self.gram, self.regressor_rows
+        others = np.setdiff1d(np.arange(self.rows), rows)
+        g_rr = gram[np.ix_(rows, rows)]
+        g_xr = gram[np.ix_(others, rows)]
+        try:
+            phi = np.linalg.solve(g_rr, g_xr.T).T
+        except np.linalg.LinAlgError:
+            phi = g_xr @ np.linalg.pinv(g_rr)
+        graph = np.zeros((self.rows, rows.size))
+        graph[rows] = np.eye(rows.size)
+        graph[others] = phi
+        basis, _ = np.linalg.qr(graph)
+        metric = basis.T @ gram @ basis
+        values, vectors = np.linalg.eigh(metric)
+        order = np.argsort(values)[::-1]
+        self._set_basis(basis @ vectors[:, order], values[order])
+
+    def _track(self) -> bool:
+        """One subspace-iteration step towards the leading eigenvectors of G, then the
+        Rayleigh-Ritz rotation: ``Q = orth(G B)``, ``Q' G Q = V diag(l) V'``, ``B = Q V``,
+        ``M^-1 = diag(1 / l)``. O(rows^2 r), independent of T."""
+        gram = self.gram
+        q, _ = np.linalg.qr(gram @ self.basis)
+        values, vectors = np.linalg.eigh(q.T @ gram @ q)
+        order = np.argsort(values)[::-1]
+        self._set_basis(q @ vectors[:, order], values[order])
+        return True
+
+    def _recompute_metric(self) -> None:
+        """``M^-1 = (B' G B)^-1`` from scratch, eigenvalues floored as in a refresh."""
+        values, vectors = np.linalg.eigh(self.basis.T @ self.gram @ self.basis)
+        floor = max(values[-1], 1.0) * 1e-12
+        self.metric_inverse = (vectors / np.maximum(values, floor)) @ vectors.T
+        self._basis_moved()

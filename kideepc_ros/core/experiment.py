@@ -75,8 +75,11 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
                                                              / settings.sample_time):
                 plant.set_lags(plant_change.tau_v, plant_change.tau_omega)
         plant.step(output.command)
-    pe_order = supervisor.core.pe_order
-    excitation = (excitation_report(np.array(collection), pe_order)
-                  if len(collection) > pe_order else {})
-    return Trace(records, np.array(truth).reshape(-1, 5), settings.method,
-                 supervisor.core.build_time, excitation)
+    core = supervisor.core
+    excitation = (excitation_report(np.array(collection), core.pe_order)
+                  if len(collection) > core.pe_order else {})
+    rank, required = core.pe_rank()
+    window = {"order": core.pe_order, "rank": rank, "required": required,
+              "persistently_exciting": rank >= required, "rest_skips": core.rest_skips}
+    return Trace(records, np.array(truth).reshape(-1, 5), settings.method, core.build_time,
+                 excitation, window_excitation=window)

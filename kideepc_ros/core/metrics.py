@@ -91,6 +91,8 @@ def summarize(trace: Trace, steps: int | None = None) -> dict[str, Any]:
                   fallbacks=int(sum(r.fallback for r in tracked.records)))
     if trace.excitation:
         record["excitation"] = dict(trace.excitation)
+    if trace.window_excitation:
+        record["window_excitation"] = dict(trace.window_excitation)
     if np.isfinite(trace.build_time):
         record["build_s"] = trace.build_time
     record["notes"] = notes

@@ -2,11 +2,12 @@
 
 Every problem has the form::
 
-    min_w  ||r(w, p)||^2   s.t.  lbg <= g(w, p) <= ubg,   lbw <= w <= ubw
+    min_w  ||r(w, p)||^2 + w' P(p) w   s.t.  lbg <= g(w, p) <= ubg,   lbw <= w <= ubw
 
 with the cost (3a) written as a residual ``r`` (so the same definition serves the full IPOPT
-solve and the Gauss-Newton real-time iteration) and everything that changes from step to step
-(Hankel data, initial window, measured state, reference) in the parameter vector ``p``.
+solve and the Gauss-Newton real-time iteration), an optional quadratic term ``P`` (the
+reduced form's regulariser) and everything that changes from step to step (data, initial
+window, measured state, reference) in the parameter vector ``p``.
 
 Conventions (horizon N, past window T_ini, L = T_ini + N, data window T):
 
@@ -20,8 +21,48 @@ Conventions (horizon N, past window T_ini, L = T_ini + N, data window T):
 
 The slack sigma of (3c) is kept on the initial-window state rows (T_ini + 1 samples) as
 ``sqrt(lambda_sigma) (H_ini alpha - x_ini)`` in the residual, i.e. eliminated in closed form.
-On the future rows it is dropped: with lambda_sigma = 1e6 against Q = 50 its optimum there is
-of order 1e-5 of the prediction and it would only loosen (3c).
+On the future rows it is dropped: its optimum there is small against Q = 50 and it would only
+loosen (3c). lambda_sigma defaults to 30 (ours, the paper has 1e6): with 1e6 the predicted
+initial window must reproduce the measured one, noise included, and under 0.01 m/s odometry
+noise KiDeePC was 50x worse than NMPC; at 30 the fit of the T_ini + 1 noisy samples averages
+the noise and the noise-free error is unchanged (0.0033 m).
+
+Two forms of the Hankel methods (``hankel_form``):
+
+- **full** (the paper's (3c)): decision ``alpha`` with T - L + 1 entries, the Hankel matrices
+  in ``p``. Its size, and the tick, grow with T.
+- **reduced** (default): stack ``D = [H_u; H_x; 1']`` (rows x columns). Every prediction is
+  ``g = D alpha``; the decision is ``z`` in R^r with ``g = B z`` for an orthonormal basis
+  ``B`` (rows x r) of the data's behaviour, kept by
+  :class:`~kideepc_ros.core.data.HankelBasis`. For the min-norm alpha,
+  ``||alpha||^2 = z' (B' D D' B)^-1 z = z' M^-1 z``, so lambda_alpha ||alpha||^2 becomes the
+  quadratic term ``lambda_alpha z' M^-1 z``; (3f) is the last row of g pinned to 1; the
+  cost (3a), the slack rows, (3e), (3g) and the kinematics (3d) are written in g's rows
+  exactly as in the full form. ``p`` holds B and M^-1 (independent of T), never the Hankel,
+  and the Gram matrix behind M follows the sliding window in O(rows^2) a step.
+
+  What the reduction changes: for noise-free data of exact rank r (KiDeePC: m L + n + 1 =
+  73, LTI velocity dynamics) nothing, since the components of alpha in the null space of D
+  only add norm; the closed loop matches the full form within 2 % (tested). With noisy data
+  D has full rank and the full form can fit the initial window with alpha in the noise
+  directions (large alpha, tiny sigma) and predict the noise. The reduced form only
+  represents trajectories in the rank-r behaviour: that is the low-rank (denoised) Hankel
+  approximation, and the projection regulariser ``lambda_p ||(I - Pi) alpha||^2`` of
+  Doerfler, Coulson and Markovsky (2022, "Bridging direct and indirect data-driven control
+  formulations via regularizations and relaxations", IEEE TAC) in its limit lambda_p -> oo
+  with Pi the projection on the rank-r row space: alpha = D' B M^-1 z lies in it by
+  construction. So lambda_alpha now only weighs alpha within the behaviour (its role
+  against overfitting noise is taken by the rank), and sigma takes whatever part of the
+  measured initial window lies outside the behaviour (the noise) instead of alpha absorbing
+  it: that is why sigma's weight had to come down.
+
+  The basis: KiDeePC (``basis_estimate: auto`` = regression) uses the graph of the least-
+  squares predictor of the state rows from the inputs, the state at k = 0 and the 1 (rank
+  m L + n + 1 by construction; only the two noisy regressors bias it, where principal
+  components mix every state row's noise into the weakly excited directions); it is the
+  indirect (SPC-like) end of the same bridge. DeePC (pca) uses the leading eigenvectors of
+  D D' with rank 1.3 (m L + n + 1) (measured, see :func:`~kideepc_ros.core.config.
+  reduced_rank`) and follows its drifting subspace by one subspace-iteration step a slide.
 """
 
 from __future__ import annotations
@@ -31,8 +72,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .config import ControllerSettings
-from .data import ColumnWindow, hankel
+from .config import ControllerSettings, reduced_rank
+from .data import ColumnWindow, HankelBasis, hankel
 from .model import (
     N_DYN,
     N_INPUT,
@@ -55,7 +96,10 @@ class StepData:
         past_states: x_{t-T_ini..t}, shape (T_ini + 1, 5); the last row is the measurement.
         reference: x_kin^ref for k = 1..N, shape (N, 3).
         columns: the Hankel columns kept by the controller (trajectories of consecutive
-            on-grid samples); None: the Hankel of ``hankel_inputs``/``hankel_states``.
+            on-grid samples, :class:`~kideepc_ros.core.data.ColumnWindow`); the reduced
+            form follows it incrementally (one more column than last step: a slide). None:
+            the Hankel of ``hankel_inputs``/``hankel_states`` (the reduced form then rebuilds
+            its basis from them, O(T)).
     """
 
     hankel_inputs: np.ndarray
@@ -80,6 +124,9 @@ class Problem:
         lbw, ubw: bounds on ``w``, numpy (n_w,).
         plan: CasADi Function ``(w, p) -> (u (2, N), x_dyn (2, N), poses (3, N + 1),
             slack_norm)`` giving the predicted inputs, velocities and poses for k = 0..N.
+        lifted: the reduced form's structure (see :class:`ReducedStructure`), or None.
+        quadratic: a symmetric matrix ``P(p)`` (n_w x n_w) when the cost is
+            ``r' r + w' P w`` (the reduced form's ``lambda_alpha z' M^-1 z``), or None.
         shift_decision: True when the warm start must be shifted one step in time (NMPC);
             False for the Hankel methods, where the sliding window shifts by itself
             (H_{t+1} alpha = rows 1.. of H_t alpha).
@@ -100,6 +147,8 @@ class Problem:
     initial_guess: np.ndarray
     shift_decision: bool = False
     hankel_depth: int = 0
+    lifted: ReducedStructure | None = None
+    quadratic: ca.MX | None = None
 
     @property
     def n_w(self) -> int:
@@ -109,6 +158,27 @@ class Problem:
     def parameters(self, data: StepData) -> np.ndarray:
         """The parameter vector ``p`` for one step."""
         return self.pack(data)
+
+    def parameters_and_start(self, data: StepData,
+                             w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``p`` for one step and the previous step's ``w0`` carried over to it.
+
+        The identity on ``w0`` except in the reduced form, where the data basis and the
+        Hankel slide under the decision (see :meth:`ReducedStructure.prepare`).
+        """
+        if self.lifted is None:
+            return self.pack(data), w0
+        w0 = self.lifted.prepare(data, w0)
+        return self.lifted.assemble(), w0
+
+    def warm_start(self, w: np.ndarray) -> np.ndarray:
+        """The next step's warm start from this step's solution ``w``: the input sequence
+        shifted one step (NMPC); ``w`` itself for the Hankel forms, whose window shifts the
+        prediction (H_{t+1} alpha = rows 1.. of H_t alpha; reduced form: at the next
+        :meth:`parameters_and_start`)."""
+        if self.shift_decision:
+            return np.concatenate([w[N_INPUT:], w[-N_INPUT:]])
+        return w
 
 
 def _weights(settings: ControllerSettings) -> tuple[np.ndarray, np.ndarray]:
@@ -250,6 +320,257 @@ def build_deepc(settings: ControllerSettings) -> Problem:
                    np.full(columns, 1.0 / columns), hankel_depth=window + 1)
 
 
+@dataclass
+class ReducedStructure:
+    """How a reduced Hankel problem is assembled from its rank-r basis (see module docstring).
+
+    The prediction is ``g = B z`` (rows of ``D = [H_u; H_x; 1']``). The cost is ``r' r +
+    lambda_alpha z' M^-1 z`` with the residual ``r = [r_nl(g[nl_rows], p_nl);
+    lin_weights * (g[lin_rows] - lin_offset)]`` and ``M^-1`` from
+    :class:`~kideepc_ros.core.data.HankelBasis`; the constraints are
+    ``g[con_rows] - con_offset`` in static bounds. The per-step
+    values (``p_nl``, ``lin_offset``, ``con_offset``) are filled by :meth:`prepare`; the
+    symbolic problem reads them, with ``B`` and ``M^-1``, from ``p``.
+
+    Attributes:
+        basis: the data basis, updated as the window slides.
+        rank: r.
+        lambda_alpha: weight of ``||alpha||^2 = z' M^-1 z``.
+        nl: CasADi Function ``(g[nl_rows], p_nl) -> (r_nl, d r_nl / d g[nl_rows])`` (dense),
+            or None when the residual is affine in g (DeePC).
+        nl_rows, lin_rows, con_rows: row indices into g.
+        lin_weights: weights of the affine residual rows.
+        fill: ``StepData -> (p_nl, lin_offset, con_offset)``.
+    """
+
+    basis: HankelBasis
+    rank: int
+    lambda_alpha: float
+    nl: ca.Function | None
+    nl_rows: np.ndarray
+    lin_rows: np.ndarray
+    lin_weights: np.ndarray
+    con_rows: np.ndarray
+    fill: object
+    p_nl: np.ndarray | None = None
+    lin_offset: np.ndarray | None = None
+    con_offset: np.ndarray | None = None
+    _p: np.ndarray | None = None
+    _p_version: int = -1
+    _plan: object = None
+
+    def prepare(self, data: StepData, warm: np.ndarray | None = None) -> np.ndarray | None:
+        """Follow the data window and fill this step's values.
+
+        Returns ``warm`` (the previous step's decision) carried over to the current data:
+        time-shifted as the full form's ``H_{t+1} alpha`` after a slide of the window
+        (:meth:`HankelBasis.update`), re-expressed after a basis change.
+        """
+        if data.columns is not None:
+            _, warm = self.basis.follow(data.columns, warm)
+        else:
+            _, warm = self.basis.update(data.hankel_inputs, data.hankel_states, None, warm)
+        self.p_nl, self.lin_offset, self.con_offset = self.fill(data)
+        return warm
+
+    def assemble(self) -> np.ndarray:
+        """The parameter vector ``p = [vec B, vec M^-1, p_nl, lin_offset, con_offset]``."""
+        basis = self.basis.basis
+        n_b, n_m = basis.size, self.rank * self.rank
+        if self._p is None:
+            self._p = np.empty(n_b + n_m + self.p_nl.size + self.lin_offset.size
+                               + self.con_offset.size)
+        p = self._p
+        if self._p_version != self.basis.version:
+            p[:n_b] = basis.ravel(order="F")
+            self._p_version = self.basis.version
+        p[n_b:n_b + n_m] = self.basis.metric_inverse.ravel()  # symmetric
+        np.concatenate([self.p_nl, self.lin_offset, self.con_offset], out=p[n_b + n_m:])
+        return p.copy()
+
+    def plan_values(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """Planned inputs (2, N), poses (N + 1, 3) and slack norm of ``z = w`` on the data
+        last prepared: ``g = B z`` in numpy, then the small g-space plan Function."""
+        plan = self._plan
+        np.matmul(self.basis.basis, w, out=plan.inputs[0])
+        plan.inputs[1][:] = self.p_nl
+        plan.inputs[2][:] = self.lin_offset
+        plan()
+        horizon = plan.outputs[0].size // N_INPUT
+        return (plan.outputs[0].reshape(horizon, N_INPUT).T.copy(),
+                plan.outputs[2].reshape(horizon + 1, N_KIN).copy(), float(plan.outputs[3][0]))
+
+    def pack(self, data: StepData) -> np.ndarray:
+        """:meth:`prepare` then :meth:`assemble`."""
+        self.prepare(data)
+        return self.assemble()
+
+
+def _reduced_problem(name: str, settings: ControllerSettings, structure: ReducedStructure,
+                     n_rows: int, lbg: np.ndarray, ubg: np.ndarray, n_p_nl: int,
+                     plan_outputs) -> Problem:
+    """The symbolic problem of a :class:`ReducedStructure` (for IPOPT, the plan, checks)."""
+    rank = structure.rank
+    z = ca.MX.sym("z", rank)
+    p_b = ca.MX.sym("B", n_rows, rank)
+    p_m = ca.MX.sym("M_inv", rank, rank)
+    p_nl = ca.MX.sym("p_nl", n_p_nl)
+    p_lin = ca.MX.sym("lin_offset", structure.lin_rows.size)
+    p_con = ca.MX.sym("con_offset", structure.con_rows.size)
+    p = ca.vertcat(ca.vec(p_b), ca.vec(p_m), p_nl, p_lin, p_con)
+    g = ca.mtimes(p_b, z)
+    parts = []
+    if structure.nl is not None:
+        parts.append(structure.nl(g[structure.nl_rows.tolist()], p_nl)[0])
+    parts.append(structure.lin_weights * (g[structure.lin_rows.tolist()] - p_lin))
+    residual = ca.vertcat(*parts)
+    constraints = g[structure.con_rows.tolist()] - p_con
+    u_seq, x_dyn, poses, slack = plan_outputs(g, p_nl, p_lin)
+    plan = ca.Function("plan", [z, p], [u_seq, x_dyn, poses, ca.norm_2(slack)],
+                       ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
+    g_sym = ca.MX.sym("g", n_rows)
+    plan_g = ca.Function("plan_g", [g_sym, p_nl, p_lin],
+                         [ca.densify(e) for e in plan_outputs(g_sym, p_nl, p_lin)[:3]]
+                         + [ca.norm_2(plan_outputs(g_sym, p_nl, p_lin)[3])])
+    from .solvers import BufferedFunction  # noqa: PLC0415 (solvers imports this module)
+
+    structure._plan = BufferedFunction(plan_g.expand())
+    return Problem(name, z, p, residual, constraints, lbg, ubg, np.full(rank, -np.inf),
+                   np.full(rank, np.inf), plan, structure.pack, np.zeros(rank),
+                   hankel_depth=structure.basis.x_depth, lifted=structure,
+                   quadratic=settings.lambda_alpha * p_m)
+
+
+def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
+    """KiDeePC in the reduced form: decision ``z`` (r), prediction ``g = B z``.
+
+    Rows of g: ``u`` (L samples x 2), ``x_dyn`` (L x 2), 1. Everything of (3a)-(3h) is
+    written in g's rows as in :func:`build_kideepc`: ``u_k`` (k = 0..N-1) and ``x_dyn,k``
+    (k = 1..N-1) are future rows, ``x_dyn,0`` is the measurement (3b), poses come from the
+    unicycle model (3d), the slack sits on the initial-window state rows, (3e) pins the
+    initial-window input rows, (3f) pins the last row to 1, (3g) bounds future rows.
+    """
+    n_ini, horizon, window = settings.t_ini, settings.horizon, settings.window
+    rank = reduced_rank(settings)
+    sqrt_q, sqrt_r = _weights(settings)
+    n_rows = 4 * window + 1
+    x0 = 2 * window
+    u_ini = np.arange(0, N_INPUT * n_ini)
+    u_future = np.arange(N_INPUT * n_ini, N_INPUT * window)
+    x_ini = np.arange(x0, x0 + N_DYN * (n_ini + 1))
+    x_future = np.arange(x0 + N_DYN * (n_ini + 1), x0 + N_DYN * window)
+    one = np.array([n_rows - 1])
+
+    x_now = x0 + N_DYN * n_ini + np.arange(N_DYN)  # rows of x_dyn at k = 0
+    fitted = settings.initial_velocity == "fitted"
+    nl_rows = np.concatenate([x_now, x_future])
+    xf = ca.MX.sym("x_k", nl_rows.size)
+    p_nl = ca.MX.sym("p_nl", N_DYN + N_KIN + N_KIN * horizon)
+    x_dyn0 = xf[:N_DYN] if fitted else p_nl[:N_DYN]
+    pose0 = p_nl[N_DYN:N_DYN + N_KIN]
+    ref = ca.reshape(p_nl[N_DYN + N_KIN:], N_KIN, horizon)
+    x_dyn = ca.horzcat(x_dyn0, ca.reshape(xf[N_DYN:], N_DYN, horizon - 1))
+    poses = rollout_kinematics(pose0, x_dyn, settings.sample_time)
+    r_nl = ca.vec(ca.diag(sqrt_q) @ (poses - ref))
+    nl = ca.Function("pose_residual", [xf, p_nl], [r_nl, ca.densify(ca.jacobian(r_nl, xf))])
+
+    lin_rows = np.concatenate([u_future, x_ini])
+    lin_weights = np.concatenate([np.tile(sqrt_r, horizon),
+                                  np.full(x_ini.size, np.sqrt(settings.lambda_sigma))])
+    con_rows = np.concatenate([u_ini, one, u_future, x_future])
+    lbg, ubg = _stack_bounds(
+        (np.zeros(u_ini.size + 1), np.zeros(u_ini.size + 1)),
+        _bound_rows(settings.u_min, settings.u_max, horizon),
+        _bound_rows(settings.x_dyn_min, settings.x_dyn_max, horizon - 1),
+    )
+    zeros_lin, zeros_con = np.zeros(u_future.size), np.zeros(u_future.size + x_future.size)
+
+    def fill(data: StepData):
+        measured = data.past_states[-1]
+        return (np.concatenate([measured[N_KIN:], measured[:N_KIN], data.reference.ravel()]),
+                np.concatenate([zeros_lin, data.past_states[:, N_KIN:].ravel()]),
+                np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
+
+    # Regression basis: every row from the inputs, the state at k = 0 (the current
+    # measurement's sample) and the affine 1: exactly m L + n + 1 regressors.
+    regressors = (np.concatenate([np.arange(N_INPUT * window), x_now, one])
+                  if settings.basis_estimate != "pca" and rank == 2 * window + N_DYN + 1
+                  else None)
+    basis = HankelBasis(window, window, np.arange(N_KIN, N_STATE), rank,
+                        settings.basis_refresh, settings.basis_gap,
+                        settings.basis_tracking == "on", np.concatenate([u_ini, one]),
+                        regressors)
+    structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl.expand(), nl_rows,
+                                 lin_rows, lin_weights, con_rows, fill)
+
+    def plan_outputs(g, p_nl_sym, p_lin):
+        x_dyn_now = g[x_now.tolist()] if fitted else p_nl_sym[:N_DYN]
+        x_dyn_plan = ca.horzcat(x_dyn_now,
+                                ca.reshape(g[x_future.tolist()], N_DYN, horizon - 1))
+        pose0_sym = p_nl_sym[N_DYN:N_DYN + N_KIN]
+        poses_plan = rollout_kinematics(pose0_sym, x_dyn_plan, settings.sample_time)
+        slack = g[x_ini.tolist()] - p_lin[u_future.size:]
+        return (ca.reshape(g[u_future.tolist()], N_INPUT, horizon), x_dyn_plan,
+                ca.horzcat(pose0_sym, poses_plan), slack)
+
+    return _reduced_problem("kideepc", settings, structure, n_rows, lbg, ubg,
+                            int(p_nl.numel()), plan_outputs)
+
+
+def build_deepc_reduced(settings: ControllerSettings) -> Problem:
+    """Conventional DeePC in the reduced form: rows of g are ``u`` (L x 2), the full state
+    (L + 1 samples x 5) and 1. The residual is affine in g, so the problem is a QP in z."""
+    n_ini, horizon, window = settings.t_ini, settings.horizon, settings.window
+    rank = reduced_rank(settings)
+    sqrt_q, sqrt_r = _weights(settings)
+    n_rows = 2 * window + N_STATE * (window + 1) + 1
+    y0 = 2 * window
+    u_ini = np.arange(0, N_INPUT * n_ini)
+    u_future = np.arange(N_INPUT * n_ini, N_INPUT * window)
+    y_ini = np.arange(y0, y0 + N_STATE * (n_ini + 1))
+    future = y0 + N_STATE * (n_ini + 1) + N_STATE * np.arange(horizon)[:, None]  # k = 1..N
+    pose_rows = (future + np.arange(N_KIN)).ravel()
+    dyn_rows = (future[: horizon - 1] + np.arange(N_KIN, N_STATE)).ravel()
+    one = np.array([n_rows - 1])
+    lin_rows = np.concatenate([pose_rows, u_future, y_ini])
+    lin_weights = np.concatenate([np.tile(sqrt_q, horizon), np.tile(sqrt_r, horizon),
+                                  np.full(y_ini.size, np.sqrt(settings.lambda_sigma))])
+    con_rows = np.concatenate([u_ini, one, u_future, dyn_rows])
+    lbg, ubg = _stack_bounds(
+        (np.zeros(u_ini.size + 1), np.zeros(u_ini.size + 1)),
+        _bound_rows(settings.u_min, settings.u_max, horizon),
+        _bound_rows(settings.x_dyn_min, settings.x_dyn_max, horizon - 1),
+    )
+    zeros_u, zeros_con = np.zeros(u_future.size), np.zeros(u_future.size + dyn_rows.size)
+
+    def fill(data: StepData):
+        return (np.zeros(0),
+                np.concatenate([data.reference.ravel(), zeros_u, data.past_states.ravel()]),
+                np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
+
+    if settings.basis_estimate == "regression":
+        raise ValueError("basis_estimate: regression needs an LTI behaviour (KiDeePC); "
+                         "DeePC's full state is nonlinear")
+    basis = HankelBasis(window, window + 1, np.arange(N_STATE), rank, settings.basis_refresh,
+                        settings.basis_gap, settings.basis_tracking != "off",
+                        np.concatenate([u_ini, one]))
+    structure = ReducedStructure(basis, rank, settings.lambda_alpha, None, np.zeros(0, int),
+                                 lin_rows, lin_weights, con_rows, fill)
+    n_pose = pose_rows.size + u_future.size
+    y_future_rows = np.arange(future[0, 0], future[0, 0] + N_STATE * horizon)
+
+    def plan_outputs(g, p_nl_sym, p_lin):
+        y_ini_measured = p_lin[n_pose:]
+        y_future = ca.reshape(g[y_future_rows.tolist()], N_STATE, horizon)
+        x_dyn_plan = ca.horzcat(y_ini_measured[-N_DYN:], y_future[N_KIN:, : horizon - 1])
+        poses_plan = ca.horzcat(y_ini_measured[-N_STATE:-N_DYN], y_future[:N_KIN, :])
+        slack = g[y_ini.tolist()] - y_ini_measured
+        return (ca.reshape(g[u_future.tolist()], N_INPUT, horizon), x_dyn_plan, poses_plan,
+                slack)
+
+    return _reduced_problem("deepc", settings, structure, n_rows, lbg, ubg, 0, plan_outputs)
+
+
 def build_nmpc(settings: ControllerSettings) -> Problem:
     """Model-based NMPC with the true plant model: the bound no data-driven method beats.
 
@@ -288,6 +609,11 @@ def build_nmpc(settings: ControllerSettings) -> Problem:
 BUILDERS = {"kideepc": build_kideepc, "deepc": build_deepc, "nmpc": build_nmpc}
 
 
+REDUCED_BUILDERS = {"kideepc": build_kideepc_reduced, "deepc": build_deepc_reduced}
+
+
 def build_problem(settings: ControllerSettings) -> Problem:
-    """The problem of ``settings.method``, built once."""
+    """The problem of ``settings.method`` (in ``settings.hankel_form``), built once."""
+    if settings.hankel_form == "reduced" and settings.method in REDUCED_BUILDERS:
+        return REDUCED_BUILDERS[settings.method](settings)
     return BUILDERS[settings.method](settings)

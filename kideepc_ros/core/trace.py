@@ -200,6 +200,8 @@ class Trace:
         build_time: problem + solver build time (s), NaN when unknown.
         excitation: PE check of the collected inputs (order, rank, required), if known.
         notes: what a reader could not determine, and why.
+        window_excitation: PE check of the data window at the end of the run (and the rest
+            repeats kept out of it), offline runs only.
     """
 
     records: list[TickRecord]
@@ -208,6 +210,7 @@ class Trace:
     build_time: float = math.nan
     excitation: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    window_excitation: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.method:
@@ -226,7 +229,8 @@ class Trace:
         keep = np.asarray(keep, dtype=bool)
         truth = self.truth[keep] if self.truth is not None else None
         return Trace([r for r, k in zip(self.records, keep, strict=True) if k], truth,
-                     self.method, self.build_time, self.excitation, list(self.notes))
+                     self.method, self.build_time, self.excitation, list(self.notes),
+                     self.window_excitation)
 
     def tracking(self, steps: int | None = None) -> Trace:
         """The tracking ticks (phase ``tracking``), of the first ``steps`` tracking steps if
