@@ -22,6 +22,7 @@ SUBCOMMANDS = {
     "analyze": "metrics and Fig. 1/Fig. 2 from recorded bags",
     "bench": "solve-time benchmark (method x solver, sweeps over T and N)",
     "recover": "write a complete bag from a truncated one (recorder killed)",
+    "faults": "fault scenarios against the controller node: one pass/fail row each",
 }
 """Subcommand -> one-line help (shown without importing the subcommand)."""
 
