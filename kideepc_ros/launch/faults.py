@@ -405,6 +405,24 @@ def _saturated_runs(commands: list[Command], index: int) -> int:
     return longest
 
 
+def _saturation(obs: Observation) -> str:
+    """Saturated commands after the fault against the same span before it, and the first
+    saturated one after it (when it came, which phase preceded it)."""
+    span = obs.end - obs.fault
+    after = [c for c in _between(obs, obs.fault, obs.end)
+             if max(abs(u) for u in c.u) >= SATURATED]
+    before = [c for c in _between(obs, obs.fault - span, obs.fault)
+              if max(abs(u) for u in c.u) >= SATURATED]
+    text = f"saturated commands: {len(after)} after, {len(before)} in as long before"
+    if after:
+        first = after[0]
+        previous = [t.record.phase for t in obs.ticks if t.received < first.received]
+        text += (f"; first ({first.u[0]:.2f}, {first.u[1]:.2f}) at +"
+                 f"{first.received - obs.fault:.2f} s after a "
+                 f"'{previous[-1] if previous else '?'}' tick")
+    return text
+
+
 def _quote(text: str, limit: int = 90) -> str:
     return f"'{text[:limit]}{'...' if len(text) > limit else ''}'" if text else "none"
 
@@ -519,7 +537,7 @@ def check_pose_jump(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     runs = max(_saturated_runs(after, 0), _saturated_runs(after, 1))
     passed = bool(ignored) and runs == 0 and stopped == 0
     return passed, (f"{_quote(ignored)}; {runs} saturated commands in a row, {stopped} "
-                    "stopped ticks after it")
+                    f"stopped ticks after it; {_saturation(obs)}")
 
 
 def run_zero_quaternion(log_dir: Path) -> Observation:
@@ -528,9 +546,9 @@ def run_zero_quaternion(log_dir: Path) -> Observation:
         r.wait_phase("tracking", 10)
         r.inject(*[_zero_quaternion] * 10)  # 0.2 s of it
         fault = r.wait_injected()
-        end = r.spin_for(0.5)
-        r.wait_phase("tracking", 5)
-        return r.observation(fault, end, resumed=True)
+        r.spin_for(0.3)
+        r.wait_phase("tracking", 5, timeout=10.0)
+        return r.observation(fault, time.monotonic())
 
 
 def check_zero_quaternion(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
@@ -539,7 +557,7 @@ def check_zero_quaternion(obs: Observation, m: dict[str, Any]) -> tuple[bool, st
     runs = max(_saturated_runs(after, 0), _saturated_runs(after, 1))
     passed = bool(invalid) and m["zero_s"] <= ZERO_WITHIN and runs == 0
     return passed, (f"zero after {m['zero_s']:.3f} s, {_quote(invalid)}; {runs} saturated "
-                    "commands in a row; tracking resumed")
+                    f"commands in a row; tracking resumed; {_saturation(obs)}")
 
 
 # ---- 4: a heading glitch
@@ -564,7 +582,7 @@ def check_heading_glitch(obs: Observation, m: dict[str, Any]) -> tuple[bool, str
     runs = _saturated_runs(after, 1)
     passed = runs == 0 and deviation <= 0.3 and bool(ignored)
     return passed, (f"max |u_w - u_w before| {deviation:.3f} in 1 s, {runs} saturated u_w in a "
-                    f"row, {_quote(ignored)}")
+                    f"row, {_quote(ignored)}; {_saturation(obs)}")
 
 
 # ---- 5: the odometry frame re-based
@@ -586,8 +604,11 @@ def check_rebased(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     said = messages_between(obs, obs.fault)
     rebased = _has(said, "re-based")
     resync = any(t.record.phase == "resync" for t in obs.ticks if t.received >= obs.fault)
-    tracking = [t.record for t in obs.ticks if t.received >= obs.fault
-                and t.record.phase == "tracking"]
+    # From the first resync on: the ticks before it still used the old frame (the first
+    # samples of a re-based frame are ignored as glitches until they agree).
+    resumed = next((i for i, t in enumerate(obs.ticks)
+                    if t.received >= obs.fault and t.record.phase == "resync"), len(obs.ticks))
+    tracking = [t.record for t in obs.ticks[resumed:] if t.record.phase == "tracking"]
     if not tracking:
         return False, f"{_quote(rebased)}; no tracking after it"
     first = tracking[0]
