@@ -823,10 +823,9 @@ def run_sigterm(log_dir: Path) -> Observation:
         process = r.children["controller"]
         fault = time.monotonic()
         process.send_signal(signal.SIGTERM)
-        try:
-            code = process.wait(30)
-        except subprocess.TimeoutExpired:
-            code = None
+        # Spin meanwhile: the commands are timed as they arrive.
+        r.spin_until(lambda: process.poll() is not None, 30.0)
+        code = process.poll()
         end = r.spin_for(0.3)
         log = r.log("controller")
         return r.observation(fault, end, exit=code, traceback="Traceback" in log,
@@ -835,9 +834,11 @@ def run_sigterm(log_dir: Path) -> Observation:
 
 def check_sigterm(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     f = obs.facts
-    passed = f["exit"] == 0 and f["last_zero"] and not f["traceback"]
-    return passed, (f"exit {f['exit']}, last Twist zero: {f['last_zero']}, traceback: "
-                    f"{f['traceback']}")
+    moving = [c for c in _between(obs, obs.fault + ZERO_WITHIN) if not c.zero]
+    passed = f["exit"] == 0 and f["last_zero"] and not f["traceback"] and not moving
+    return passed, (f"exit {f['exit']}, zero after {m['zero_s']:.3f} s, last Twist zero: "
+                    f"{f['last_zero']}, {len(moving)} non-zero later than {ZERO_WITHIN} s, "
+                    f"traceback: {f['traceback']}")
 
 
 def run_sigkill(log_dir: Path) -> Observation:
