@@ -520,10 +520,15 @@ def check_source_dies(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
 
 
 # ---- 3: a pose jump; a zero quaternion
+SETTLED = 40
+"""Tracking ticks before an odometry glitch (2 s): the start-of-tracking transient, which
+may saturate, is over, so the second before the glitch is a fair baseline."""
+
+
 def run_pose_jump(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
         r.start_controller()
-        r.wait_phase("tracking", 10)
+        r.wait_phase("tracking", SETTLED)
         r.inject(_moved(100.0))
         fault = r.wait_injected()
         end = r.spin_for(1.0)
@@ -543,7 +548,7 @@ def check_pose_jump(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
 def run_zero_quaternion(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
         r.start_controller()
-        r.wait_phase("tracking", 10)
+        r.wait_phase("tracking", SETTLED)
         r.inject(*[_zero_quaternion] * 10)  # 0.2 s of it
         fault = r.wait_injected()
         r.spin_for(0.3)
@@ -564,7 +569,7 @@ def check_zero_quaternion(obs: Observation, m: dict[str, Any]) -> tuple[bool, st
 def run_heading_glitch(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
         r.start_controller()
-        r.wait_phase("tracking", 20)
+        r.wait_phase("tracking", SETTLED)
         r.inject(_turned(2.0), _turned(4.0))
         fault = r.wait_injected()
         end = r.spin_for(1.5)
