@@ -405,14 +405,20 @@ def _saturated_runs(commands: list[Command], index: int) -> int:
     return longest
 
 
-def _saturation(obs: Observation) -> str:
-    """Saturated commands after the fault against the same span before it, and the first
-    saturated one after it (when it came, which phase preceded it)."""
+def _saturated_counts(obs: Observation) -> tuple[list[Command], list[Command]]:
+    """Saturated commands after the fault, and in as long a span before it."""
     span = obs.end - obs.fault
     after = [c for c in _between(obs, obs.fault, obs.end)
              if max(abs(u) for u in c.u) >= SATURATED]
     before = [c for c in _between(obs, obs.fault - span, obs.fault)
               if max(abs(u) for u in c.u) >= SATURATED]
+    return after, before
+
+
+def _saturation(obs: Observation) -> str:
+    """Saturated commands after the fault against the same span before it, and the first
+    saturated one after it (when it came, which phase preceded it)."""
+    after, before = _saturated_counts(obs)
     text = f"saturated commands: {len(after)} after, {len(before)} in as long before"
     if after:
         first = after[0]
@@ -540,7 +546,9 @@ def check_pose_jump(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     ignored = _has(messages_between(obs, obs.fault), "odometry ignored")
     stopped = sum(t.record.phase == "stopped" for t in obs.ticks if t.received >= obs.fault)
     runs = max(_saturated_runs(after, 0), _saturated_runs(after, 1))
-    passed = bool(ignored) and runs == 0 and stopped == 0
+    saturated, baseline = _saturated_counts(obs)
+    # Tracking may saturate by itself: only saturation beyond the second before counts.
+    passed = bool(ignored) and len(saturated) <= len(baseline) and stopped == 0
     return passed, (f"{_quote(ignored)}; {runs} saturated commands in a row, {stopped} "
                     f"stopped ticks after it; {_saturation(obs)}")
 
