@@ -23,6 +23,7 @@ SUBCOMMANDS = {
     "bench": "solve-time benchmark (method x solver, sweeps over T and N)",
     "recover": "write a complete bag from a truncated one (recorder killed)",
     "sweep": "methods x odometry-noise levels x seeds offline, in parallel: table and plot",
+    "faults": "fault scenarios against the controller node: one pass/fail row each",
 }
 """Subcommand -> one-line help (shown without importing the subcommand)."""
 
