@@ -82,8 +82,8 @@ controller:
     warmup_iterations: 10
     # failed solves in a row served from the shifted previous plan before commanding zero. [integer] unit: -; >= 0, <= 1000
     max_consecutive_failures: 5
-    # odometry older than this (by stamp or by receive time) stops the robot. [double] unit: s; > 0.0
-    odom_timeout: 0.25
+    # odometry older than this (by stamp or by receive time) stops the robot (ours: with ticks every Ts the zero command follows a dead source within odom_timeout + Ts + one odometry period, 0.27 s at 50 Hz). [double] unit: s; > 0.0
+    odom_timeout: 0.2
     # odometry stamped further than this ahead of the tick is refused (clock offset allowance). [double] unit: s; >= 0.0, <= 1.0
     odom_future_tolerance: 0.05
     # odometry that moved further than the bounds allow since the last accepted sample by more than this (position, heading) is a glitch: ignored, or after 3 consistent such samples a re-based frame (ours). [double[]] unit: m, rad; > 0.0

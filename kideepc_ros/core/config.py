@@ -148,8 +148,11 @@ class ControllerSettings:
     max_consecutive_failures: int = _spec(5, "-", "failed solves in a row served from the "
                                           "shifted previous plan before commanding zero",
                                           low=0, high=1000)
-    odom_timeout: float = _spec(0.25, "s", "odometry older than this (by stamp or by receive "
-                                "time) stops the robot", low=0.0, low_open=True, node_only=True)
+    odom_timeout: float = _spec(0.2, "s", "odometry older than this (by stamp or by receive "
+                                "time) stops the robot (ours: with ticks every Ts the zero "
+                                "command follows a dead source within odom_timeout + Ts + "
+                                "one odometry period, 0.27 s at 50 Hz)", low=0.0,
+                                low_open=True, node_only=True)
     odom_future_tolerance: float = _spec(0.05, "s", "odometry stamped further than this ahead "
                                          "of the tick is refused (clock offset allowance)",
                                          low=0.0, high=1.0, node_only=True)

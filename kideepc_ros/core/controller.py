@@ -146,6 +146,12 @@ class RecedingHorizonController:
         self._rebased = True
         return self._anchor or self.phase == COLLECTING
 
+    def advance_reference(self, steps: int) -> None:
+        """Ticks were skipped (a stalled timer): the reference moves on by ``steps`` sample
+        times as the robot did, so that it keeps pace with the clock."""
+        if self.phase != COLLECTING and steps > 0:
+            self._reference_start -= steps
+
     def revise_pending(self, state: np.ndarray | None, trusted: bool) -> None:
         """Replace the state of the last step's pair, before the next step records it.
 
@@ -216,6 +222,7 @@ class RecedingHorizonController:
         elif self._resync_needed:
             self.phase = RESYNC
             self.tracking_step += 1
+            self._reference_start += 1  # the reference waits for the robot: no catch-up sprint
             result = StepResult(np.zeros(N_INPUT), RESYNC, fallback=True,
                                 tracking_step=self.tracking_step,
                                 reference_pose=self._reference_at(0))

@@ -160,6 +160,7 @@ class Supervisor:
         self.stamp_mismatches = 0
         self.deadline_misses = 0
         self.off_grid = 0
+        self.skipped_ticks = 0
         self._pe = (0, self.core.pe_order * N_INPUT)
         self._pe_tick = -PE_RANK_TICKS
         self._pe_phase = ""
@@ -347,7 +348,7 @@ class Supervisor:
                 self.off_grid += mismatch
                 result = self.core.step(state, trusted=not mismatch)
             else:
-                self._record_previous_tick()
+                self._record_previous_tick(now)
                 result = self.core.step(state, trusted=False)  # decided at the next tick
                 self._previous_tick = (now, jitter <= settings.grid_tolerance)
             output.result = result
@@ -378,6 +379,7 @@ class Supervisor:
         record.stamp_mismatches = self.stamp_mismatches
         record.stale_odom = self.stale_odom
         record.off_grid = self.off_grid
+        record.skipped_ticks = self.skipped_ticks
         notes = list(output.notes)
         if late:
             notes.append((Health.WARN, f"tick work {record.work_ms:.1f} ms > period "
@@ -417,16 +419,23 @@ class Supervisor:
             return "", abs(age) > half
         return "", self._used_stamp is not None and odom.stamp <= self._used_stamp
 
-    def _record_previous_tick(self) -> None:
+    def _record_previous_tick(self, now: float) -> None:
         """Wall clock: the previous tick's pair enters the data window with the state at its
         own tick time interpolated between the odometry samples around it (more accurate than
-        the estimate carried forward at the time), if its tick started on time and the
-        odometry brackets it within one period; else it is kept out (``off_grid``)."""
+        the estimate carried forward at the time), if its tick started on time, the odometry
+        brackets it within one period and this tick follows it by one period; else it is
+        kept out (``off_grid``). Skipped ticks move the reference on (it keeps the clock's
+        pace, as the robot does)."""
         if self._previous_tick is None:
             return
         tick_time, on_time = self._previous_tick
-        state = interpolated(self._history, tick_time, self.settings.sample_time)
-        trusted = on_time and state is not None
+        period = self.settings.sample_time
+        skipped = max(0, round((now - tick_time) / period) - 1)
+        if skipped:
+            self.skipped_ticks += skipped
+            self.core.advance_reference(skipped)
+        state = interpolated(self._history, tick_time, period)
+        trusted = on_time and state is not None and not skipped
         self.off_grid += not trusted
         self.core.revise_pending(state, trusted)
 

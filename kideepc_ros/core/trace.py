@@ -94,8 +94,9 @@ class TickRecord:
         slack_norm: ||sigma|| of the initial window.
         pe_rank, pe_required: rank of the data window's input Hankel and the full rank.
         failures, consecutive_failures, deadline_misses, stamp_mismatches, stale_odom,
-            off_grid: counters since start (off_grid: ticks whose sample was kept out of the
-            data window).
+            off_grid, skipped_ticks: counters since start (off_grid: ticks whose sample was
+            kept out of the data window; skipped_ticks: periods with no tick at all, wall
+            clock).
     """
 
     stamp: float = math.nan
@@ -132,6 +133,7 @@ class TickRecord:
     stamp_mismatches: int = 0
     stale_odom: int = 0
     off_grid: int = 0
+    skipped_ticks: int = 0
 
     def to_values(self) -> list[tuple[str, str]]:
         """Key/value strings for ``DiagnosticStatus.values`` (floats with full precision)."""
@@ -162,7 +164,7 @@ class TickRecord:
         return cls(**kwargs)
 
 
-COUNTERS = ("deadline_misses", "stamp_mismatches", "stale_odom", "off_grid")
+COUNTERS = ("deadline_misses", "stamp_mismatches", "stale_odom", "off_grid", "skipped_ticks")
 """Counters since start carried by every record; a run's value is the largest seen."""
 
 

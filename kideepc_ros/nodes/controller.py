@@ -35,6 +35,7 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 
 from ..core.config import ControllerSettings
 from ..core.controller import StepResult
@@ -42,7 +43,7 @@ from ..core.supervisor import OdomSample, Supervisor
 from ..core.trace import status_name
 from . import messages
 from .common import autostart, declare_settings, keep_use_sim_time, run_node
-from .path_cdr import PathPublisher
+from .path_cdr import PathPublisher, path_length
 from .ticks import LockstepTicks, WallTicks, tick_source
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
@@ -97,7 +98,9 @@ class ControllerNode(LifecycleNode):
         self._endpoints = [self.cmd_pub, self.predicted_pub, self.reference_pub,
                            self.diagnostics_pub,
                            self.create_subscription(Odometry, "odom", self._on_odom, 10),
-                           self.create_subscription(Path, "~/reference", self._on_reference, 10)]
+                           # Raw: a huge path is refused by its size, never converted.
+                           self.create_subscription(Path, "~/reference", self._on_reference,
+                                                    10, raw=True)]
         return SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -180,9 +183,11 @@ class ControllerNode(LifecycleNode):
         if self.ticks is not None:  # inactive: the supervisor still sees the newest sample
             self.ticks.on_odometry(stamp_ns)
 
-    def _on_reference(self, msg: Path) -> None:
-        if not self.supervisor.reference_size_ok(len(msg.poses)):
+    def _on_reference(self, data: bytes) -> None:
+        length = path_length(data)
+        if length is None or not self.supervisor.reference_size_ok(length):
             return  # refused unread: converting it would stall the ticks
+        msg = deserialize_message(data, Path)
         times, xy = messages.path_waypoints(msg)
         followed = self.supervisor.offer_reference(times, xy, msg.header.frame_id,
                                                    self._odom_frame)

@@ -76,3 +76,20 @@ class PathPublisher:
             self.publisher.publish(serializer.serialize(poses, stamp_ns, step_ns))
         else:
             self.publisher.publish(self._fallback.fill(poses, stamp_ns, step_ns))
+
+
+def path_length(data: bytes) -> int | None:
+    """The number of poses of a serialised ``nav_msgs/Path`` (CDR, little endian), read from
+    its bytes without deserialising them; None if they do not look like one.
+
+    Layout: 4 bytes encapsulation, the header's stamp (8 bytes) and frame id (a uint32
+    length with its characters and NUL), padding to 4, then the pose sequence's uint32 length.
+    """
+    if len(data) < _HEADER + 16 or data[1] != 1:  # CDR_LE
+        return None
+    (frame_length,) = struct.unpack_from("<I", data, _HEADER + 8)
+    offset = _HEADER + 12 + frame_length
+    offset += (-(offset - _HEADER)) % 4
+    if offset + 4 > len(data):
+        return None
+    return struct.unpack_from("<I", data, offset)[0]
