@@ -43,7 +43,8 @@ Two forms of the Hankel methods (``hankel_form``):
 
   What the reduction changes: for noise-free data of exact rank r (KiDeePC: m L + n + 1 =
   73, LTI velocity dynamics) nothing, since the components of alpha in the null space of D
-  only add norm; the closed loop matches the full form within 2 % (tested). With noisy data
+  only add norm; the closed loop matches the full form (mean error within 1.9 % at 400
+  steps, 1.0 % at 2000 with RTI; the test allows the issue's 5 %). With noisy data
   D has full rank and the full form can fit the initial window with alpha in the noise
   directions (large alpha, tiny sigma) and predict the noise. The reduced form only
   represents trajectories in the rank-r behaviour: that is the low-rank (denoised) Hankel
