@@ -78,6 +78,10 @@ controller:
     max_solve_time: 0.04
     # Gauss-Newton QPs per step (rti); 1 is real-time iteration. [integer] unit: -; >= 1, <= 20
     gn_iterations: 1
+    # further Gauss-Newton QPs a step may take when the first moved the first input by more than gn_step_tolerance (globalised RTI) (ours). [integer] unit: -; >= 0, <= 20
+    gn_extra_iterations: 2
+    # change of the first input (against the previous plan) that calls for another QP (ours). [double] unit: -; > 0.0
+    gn_step_tolerance: 0.1
     # Gauss-Newton QPs at the first tracking step (no previous plan to linearise about). [integer] unit: -; >= 1, <= 100
     warmup_iterations: 10
     # failed solves in a row served from the shifted previous plan before commanding zero. [integer] unit: -; >= 0, <= 1000

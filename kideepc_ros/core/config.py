@@ -143,6 +143,13 @@ class ControllerSettings:
                                   "keeps a tick inside its period)", low=0.0, low_open=True)
     gn_iterations: int = _spec(1, "-", "Gauss-Newton QPs per step (rti); 1 is real-time "
                                "iteration", low=1, high=20)
+    gn_extra_iterations: int = _spec(2, "-", "further Gauss-Newton QPs a step may take when "
+                                     "the first moved the first input by more than "
+                                     "gn_step_tolerance (globalised RTI) (ours)", low=0,
+                                     high=20)
+    gn_step_tolerance: float = _spec(0.1, "-", "change of the first input (against the "
+                                     "previous plan) that calls for another QP (ours)",
+                                     low=0.0, low_open=True)
     warmup_iterations: int = _spec(10, "-", "Gauss-Newton QPs at the first tracking step "
                                    "(no previous plan to linearise about)", low=1, high=100)
     max_consecutive_failures: int = _spec(5, "-", "failed solves in a row served from the "

@@ -23,7 +23,7 @@ from .excitation import multisine
 from .model import N_INPUT, N_KIN, N_STATE
 from .problems import StepData, build_problem
 from .reference import TimedPath, builtin_reference
-from .solvers import BufferedFunction, build_solver
+from .solvers import BufferedFunction, SolveResult, build_solver
 from .trace import Phase
 
 COLLECTING, TRACKING, RESYNC = Phase.COLLECTING, Phase.TRACKING, Phase.RESYNC
@@ -301,7 +301,8 @@ class RecedingHorizonController:
                         np.vstack([self.recent.states, state]), reference_window, self.columns)
         iterations = settings.gn_iterations if self._solved_once else settings.warmup_iterations
         solution = self.solver.solve(self._w, data, iterations)
-        p = solution.parameters
+        plan = self._evaluate_plan(solution.w, solution.parameters) if solution.success else None
+        solution, plan = self._settle(solution, plan, data)
         self.solves += 1
         result = StepResult(np.zeros(N_INPUT), TRACKING, solved=True, status=solution.status,
                             iterations=solution.iterations, solve_time=solution.solve_time,
@@ -309,7 +310,7 @@ class RecedingHorizonController:
                             reference_pose=references[0],
                             reference_window=reference_window, tracking_step=self.tracking_step)
         if solution.success:
-            u_plan, poses, slack = self._evaluate_plan(solution.w, p)
+            u_plan, poses, slack = plan
             self._plan, self._plan_age = u_plan, 0
             self._w = solution.w
             self._solved_once = True
@@ -325,6 +326,34 @@ class RecedingHorizonController:
             result.u = self._fallback_command()
         self._w = self.problem.warm_start(self._w)
         return result
+
+    def _settle(self, solution: SolveResult, plan: tuple | None,
+                data: StepData) -> tuple[SolveResult, tuple | None]:
+        """Globalise the real-time iteration: while the first input moved more than
+        ``gn_step_tolerance`` from what the previous plan had for this step, take another
+        Gauss-Newton QP, linearised at the new point (at most ``gn_extra_iterations``).
+
+        One QP from a poor linearisation point can overshoot (u flipping between its bounds
+        tick after tick, seen with timing noise on the wall clock); a second QP from the
+        overshoot's point corrects it. Smooth tracking takes one QP (measured: 1 tick in
+        ~100 takes more), so the tick stays within its budget.
+        """
+        settings = self.settings
+        if self._plan is None or not solution.success:
+            return solution, plan
+        expected = self._plan[:, min(self._plan_age + 1, self._plan.shape[1] - 1)]
+        for _ in range(settings.gn_extra_iterations):
+            if np.max(np.abs(plan[0][:, 0] - expected)) <= settings.gn_step_tolerance:
+                break
+            again = self.solver.solve(solution.w, data, 1)
+            if not again.success:
+                break
+            again.solve_time += solution.solve_time
+            again.qp_time += solution.qp_time
+            again.iterations += solution.iterations
+            expected = plan[0][:, 0]
+            solution, plan = again, self._evaluate_plan(again.w, again.parameters)
+        return solution, plan
 
     def _evaluate_plan(self, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                                      float]:

@@ -12,6 +12,7 @@ callbacks half-way.)
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import signal
 import sys
@@ -233,6 +234,18 @@ def _shut_down(node: Node) -> None:
         node.on_shutdown()
 
 
+def freeze_heap() -> None:
+    """Move every object alive now out of the garbage collector's reach (``gc.freeze``).
+
+    A full collection walks every tracked object: ~11 ms for a built controller on an idle
+    core, several times that on a busy one, at moments the collector picks. Start-up objects
+    (the problem, the solver, rclpy's) live until exit, so they need not be scanned; the
+    collector still runs for what the ticks allocate.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Create the node, spin until SIGINT/SIGTERM (or a context shutdown), shut down cleanly;
     return the exit code.
@@ -261,6 +274,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     code = 0
     try:
         node = factory()
+        freeze_heap()
         # Bounded waits: the stop request is seen within SIGNAL_POLL_PERIOD even when nothing
         # else wakes the executor (e.g. a timer on a stopped /clock).
         executor = rclpy.get_global_executor()

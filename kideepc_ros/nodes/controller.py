@@ -42,7 +42,7 @@ from ..core.controller import StepResult
 from ..core.supervisor import OdomSample, Supervisor
 from ..core.trace import status_name
 from . import messages
-from .common import autostart, declare_settings, keep_use_sim_time, run_node
+from .common import autostart, declare_settings, freeze_heap, keep_use_sim_time, run_node
 from .path_cdr import PathPublisher, path_length
 from .ticks import LockstepTicks, WallTicks, tick_source
 
@@ -101,6 +101,7 @@ class ControllerNode(LifecycleNode):
                            # Raw: a huge path is refused by its size, never converted.
                            self.create_subscription(Path, "~/reference", self._on_reference,
                                                     10, raw=True)]
+        freeze_heap()  # the built problem lives until cleanup: keep the collector off it
         return SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
