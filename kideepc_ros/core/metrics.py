@@ -125,7 +125,8 @@ def verdict(summary: dict[str, Any], baseline_error: float | None = None) -> tup
     if summary.get("solver_failures"):
         reasons.append(f"{summary['solver_failures']} solver failures")
     ticks = summary.get("ticks") or 0
-    gaps = sum(summary.get(key) or 0 for key in ("stopped_ticks", "resync_ticks", "off_grid"))
+    # stale_odom: stopped ticks once odometry had come (waiting for the first is no gap).
+    gaps = sum(summary.get(key) or 0 for key in ("stale_odom", "resync_ticks", "off_grid"))
     if ticks and gaps > VERDICT_GAP_FRACTION * ticks:
         reasons.append(f"{gaps} of {ticks} ticks ({100 * gaps / ticks:.1f} %) stopped, "
                        "resyncing or off the tick grid")
