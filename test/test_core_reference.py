@@ -175,3 +175,12 @@ def test_rectangle_from_its_corners_is_tracked_closely(method):
     errors = run_closed_loop(settings, plant, 300, path).tracking().errors
     assert errors.mean() < 0.005
     assert errors[20:].max() < 0.02
+
+
+def test_a_timed_stop_holds_the_heading():
+    # Moving along +y, 2 s at rest, moving on: the heading at rest is the one before (pi / 2),
+    # not atan2(0, 0) = 0, which would ask the robot to turn on the spot while it waits.
+    times = np.arange(8.0)
+    xy = np.array([[0, 0], [0, 1], [0, 2], [0, 2], [0, 2], [0, 2], [0, 3], [0, 4]], float)
+    path = TimedPath.from_waypoints(times, xy)
+    np.testing.assert_allclose(path.poses(np.array([3.0, 4.0, 4.5]))[:, 2], np.pi / 2)

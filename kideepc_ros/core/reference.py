@@ -89,9 +89,20 @@ class TimedPath:
 
 
 def tangent_heading(xy: np.ndarray) -> np.ndarray:
-    """Unwrapped heading (rad) of the tangent of a sampled curve (n, 2)."""
+    """Unwrapped heading (rad) of the tangent of a sampled curve (n, 2).
+
+    Where the curve stands still (repeated positions: a stop at a waypoint) the heading is
+    held from before the stop (from after it at the very start), not atan2(0, 0) = 0.
+    """
     velocity = np.gradient(xy, axis=0)
-    return np.unwrap(np.arctan2(velocity[:, 1], velocity[:, 0]))
+    moving = np.hypot(velocity[:, 0], velocity[:, 1]) > 1e-9
+    if not moving.any():
+        return np.zeros(len(xy))
+    heading = np.arctan2(velocity[:, 1], velocity[:, 0])
+    index = np.where(moving, np.arange(len(xy)), 0)
+    np.maximum.accumulate(index, out=index)  # the last moving sample at or before each one
+    index[: np.argmax(moving)] = np.argmax(moving)
+    return np.unwrap(heading[index])
 
 
 def _closed_curve(period: float, samples: int, x_of, y_of) -> TimedPath:
