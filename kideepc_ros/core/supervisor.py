@@ -43,8 +43,9 @@ from .model import N_INPUT
 from .reference import TimedPath, reference_from_path
 from .trace import Health, Phase, TickRecord
 
-PE_RANK_TICKS = 20
-"""Ticks between two PE-rank evaluations (an SVD of the input Hankel); it is also evaluated
+PE_RANK_TICKS = 200
+"""Ticks between two PE-rank evaluations (an SVD of the input Hankel, ~1-4 ms: every 10 s
+keeps it out of the p99 tick); it is also evaluated
 whenever the phase changes (e.g. when tracking starts)."""
 
 
