@@ -167,7 +167,8 @@ class Supervisor:
         self._pe_phase = ""
         self._good: OdomSample | None = None  # the last accepted valid sample
         self._history: deque[OdomSample] = deque(maxlen=HISTORY)
-        self._previous_tick: tuple[float, bool] | None = None  # (time, started on time)
+        self._previous_tick: tuple[float, float, bool] | None = None
+        """(start time, scheduled time, started on time) of the last tick that stepped."""
         self._candidates: list[OdomSample] = []
         self._events: list[tuple[Health, str, int]] = []
         self._awaiting_reference = False
@@ -349,9 +350,9 @@ class Supervisor:
                 self.off_grid += mismatch
                 result = self.core.step(state, trusted=not mismatch)
             else:
-                self._record_previous_tick(now)
+                self._record_previous_tick(now, now - jitter)
                 result = self.core.step(state, trusted=False)  # decided at the next tick
-                self._previous_tick = (now, jitter <= settings.grid_tolerance)
+                self._previous_tick = (now, now - jitter, jitter <= settings.grid_tolerance)
             output.result = result
             output.command = result.u
             _fill(record, state, result)
@@ -420,7 +421,7 @@ class Supervisor:
             return "", abs(age) > half
         return "", self._used_stamp is not None and odom.stamp <= self._used_stamp
 
-    def _record_previous_tick(self, now: float) -> None:
+    def _record_previous_tick(self, now: float, scheduled: float) -> None:
         """Wall clock: the previous tick's pair enters the data window with the state at its
         own tick time interpolated between the odometry samples around it (more accurate than
         the estimate carried forward at the time), if its tick started on time, the odometry
@@ -429,9 +430,10 @@ class Supervisor:
         pace, as the robot does)."""
         if self._previous_tick is None:
             return
-        tick_time, on_time = self._previous_tick
+        tick_time, previous_scheduled, on_time = self._previous_tick
         period = self.settings.sample_time
-        skipped = max(0, round((now - tick_time) / period) - 1)
+        # On the timer's schedule, not the start times: a late tick is no skipped one.
+        skipped = max(0, round((scheduled - previous_scheduled) / period) - 1)
         if skipped:
             self.skipped_ticks += skipped
             self.core.advance_reference(skipped)
