@@ -261,6 +261,9 @@ class ReducedRtiSolver:
         self.equality_shortcut = True
         """Try the equality-only KKT solve before the QP solver (exact when it is taken)."""
         self.kkt_steps = 0
+        self.line_search = True
+        """Backtrack on a merit function (see :meth:`_damped`)."""
+        self.damped_steps = 0
         self.name = f"rti/{qp_solver}"
 
     def _equality_step(self, hessian: np.ndarray, gradient: np.ndarray, lba: np.ndarray,
@@ -355,12 +358,57 @@ class ReducedRtiSolver:
                 success = (code == 0 and bool(stats.get("success", False))
                            and bool(np.all(np.isfinite(step))))
             qp_elapsed += time.perf_counter() - qp_start
-            elapsed += time.perf_counter() - start
             if not success:
+                elapsed += time.perf_counter() - start
                 break
+            if self.line_search:
+                step = self._damped(w, step, r_lin, regulariser, constraint,
+                                    nl.outputs[0] if nl is not None else None)
+            elapsed += time.perf_counter() - start
             w = w + step
         return SolveResult(w, success, status, iterations, elapsed, lifted.assemble(),
                            qp_elapsed)
+
+    MERIT_PENALTY = 1e3
+    """Weight of the constraint violation (1-norm) in the line search's merit function."""
+
+    def _merit(self, w: np.ndarray, r_lin: np.ndarray, regulariser: np.ndarray,
+               constraint: np.ndarray, r_nl: np.ndarray | None) -> float:
+        """``||r||^2 + w' P w + rho * violation`` from residuals already evaluated at ``w``."""
+        problem = self.problem
+        violation = (np.sum(np.maximum(problem.lbg - constraint, 0.0))
+                     + np.sum(np.maximum(constraint - problem.ubg, 0.0)))
+        cost = float(r_lin @ r_lin + w @ (regulariser @ w))
+        if r_nl is not None:
+            cost += float(r_nl @ r_nl)
+        return cost + self.MERIT_PENALTY * float(violation)
+
+    def _damped(self, w: np.ndarray, step: np.ndarray, r_lin: np.ndarray,
+                regulariser: np.ndarray, constraint: np.ndarray,
+                r_nl: np.ndarray | None) -> np.ndarray:
+        """The Gauss-Newton step, halved (at most :data:`LINE_SEARCH_HALVINGS` times) until the
+        merit function decreases: far from the reference the linearised kinematics can
+        overshoot, and a full step then flips the input between its bounds tick after tick.
+        Near the solution the full step decreases the merit and is taken unchanged."""
+        lifted, nl = self._lifted, self._nl
+        before = self._merit(w, r_lin, regulariser, constraint, r_nl)
+        for _ in range(self.LINE_SEARCH_HALVINGS + 1):
+            trial = w + step
+            trial_lin = self._b_lin @ trial - self._scaled_offset
+            trial_nl = None
+            if nl is not None:
+                nl.inputs[0][:] = self._b_nl @ trial
+                nl.inputs[1][:] = lifted.p_nl
+                nl()
+                trial_nl = nl.outputs[0]
+            trial_con = self._b_con @ trial - lifted.con_offset
+            if self._merit(trial, trial_lin, regulariser, trial_con, trial_nl) <= before:
+                return step
+            step = 0.5 * step
+        self.damped_steps += 1
+        return step
+
+    LINE_SEARCH_HALVINGS = 3
 
 
 class IpoptSolver:
