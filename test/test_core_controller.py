@@ -186,3 +186,26 @@ def test_standstill_does_not_flood_the_data_window(tolerance, keeps_excitation):
                              compute_uv=False)[-1]
     assert bool(smallest > 1e-4) is keeps_excitation, smallest  # measured ~7e-4, ~2e-6
     assert (controller.rest_skips > 0) is keeps_excitation
+
+
+def test_line_search_keeps_a_large_start_offset_from_chattering():
+    # Issue 9: the reference starts 3 m behind the robot, turned by 180 degrees. One
+    # undamped Gauss-Newton step a tick made the input flip between its bounds.
+    from kideepc_ros.core.reference import figure_eight
+
+    settings = load_controller_settings()
+    pose = run_closed_loop(settings, load_sim_settings(), 1).tracking().state[0, :3]
+    start = pose + np.array([-3.0 * np.cos(pose[2]), -3.0 * np.sin(pose[2]), np.pi])
+    du = {}
+    for line_search in (True, False):
+        controller = RecedingHorizonController(settings, figure_eight().anchored(start))
+        controller.solver.line_search = line_search
+        plant = SimulatedUGV(load_sim_settings())
+        inputs = []
+        for _ in range(settings.data_length + 200):
+            result = controller.step(plant.measure())
+            plant.step(result.u)
+            if result.phase == TRACKING:
+                inputs.append(result.u)
+        du[line_search] = float(np.mean(np.abs(np.diff(np.array(inputs), axis=0))))
+    assert du[True] < 0.5 * du[False], du
