@@ -72,7 +72,7 @@ def test_install_layout(install: Path) -> None:
     assert marker.is_file()
     assert (install / "share" / PACKAGE / "package.xml").is_file()
     configs = sorted(p.name for p in (install / "share" / PACKAGE / "config").glob("*.yaml"))
-    assert configs == ["controller.yaml", "ugv_sim.yaml"]
+    assert configs == ["controller.yaml", "recorder.yaml", "replay.yaml", "ugv_sim.yaml"]
 
 
 def test_install_is_what_runs(install: Path) -> None:

@@ -45,7 +45,9 @@ def test_nan_odometry_stops_then_resumes(ros: RosSession) -> None:  # noqa: F811
 
     assert ros.spin_until(lambda: phase_count("collecting") >= 10, 60.0, ("controller",))
     state["nan"] = True
-    assert ros.spin_until(lambda: phase_count("stopped") >= 10, 60.0, ("controller",))
+    nan_from = len(records)
+    assert ros.spin_until(lambda: sum(r.phase == "stopped" for _, r in records[nan_from:]) >= 10,
+                          60.0, ("controller",))
     assert _is_zero(commands[-1]), "the command while the odometry is NaN"
     resumed_from = len(records)
     state["nan"] = False

@@ -105,8 +105,9 @@ def test_lifecycle_manager_drives_the_controller(ros: RosSession, stamped: bool)
     errors = _errors(again)
     print(f"after re-activation: first {errors[0]:.4f} m, peak {errors.max():.4f} m, mean "
           f"{errors.mean():.4f} m, last 50 max {errors[-50:].max():.4f} m")
-    # The reference went on during the resync while the robot stood: it catches up.
-    assert errors[0] < 0.02 and errors.max() < 0.5, (errors[0], errors.max())
+    # The reference waits during the resync; the robot coasted a few cm past it on the
+    # deactivation's zero command (v decays with tau_v), so tracking starts a little ahead.
+    assert errors[0] < 0.1 and errors.max() < 0.5, (errors[0], errors.max())
     assert errors[-50:].max() < 0.01, errors[-50:]
     assert again[-1].failures == 0 and again[-1].stamp_mismatches == 0
 

@@ -36,6 +36,7 @@ def test_wall_clock_closed_loop_tracks(ros: RosSession) -> None:  # noqa: F811
         lambda: bool(records) and records[-1][1].tracking_step >= TRACKING_TICKS, 120.0, both), (
         f"{len(records)} ticks\n{ros.logs()}")
     assert ros.stop("controller") == 0
+    ros.spin_until(lambda: commands[-1].linear.x == commands[-1].angular.z == 0.0, 5.0)
     assert ros.stop("ugv_sim") == 0
     ticks = [record for _, record in records]
     summary = tracking_summary(ticks, "kideepc", TRACKING_TICKS)
