@@ -82,7 +82,12 @@ def test_odometry_frames_quaternion_and_twist(run: dict[str, Any]) -> None:
             assert msg.twist.twist.linear.x == record.v
             assert msg.twist.twist.angular.z == record.omega
             assert abs(_wrap(quaternion_yaw(q) - record.theta)) < 1e-9
-    assert matched >= MIN_ODOMETRY - 2
+    # The probe may miss the first ticks' diagnostics (the controller's writer matches the
+    # probe a little after the probe sees it): every odometry inside the ticks it did see
+    # must match its tick's state.
+    covered = [m for m in odoms if min(records) <= round(stamp_seconds(m.header.stamp) / TS)
+               <= max(records)]
+    assert len(covered) >= 20 and matched >= len(covered) - 2, (matched, len(covered))
     assert max(m.twist.twist.linear.x for m in odoms) > 0.1, "the robot moved"
 
 

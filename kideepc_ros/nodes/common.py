@@ -16,6 +16,7 @@ import gc
 import math
 import signal
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -45,6 +46,8 @@ from ..core.config import (
     ros_type,
 )
 
+FINAL_REPLY_WAIT = 0.5
+"""Wall seconds a finalized lifecycle node keeps spinning to answer the request that ended it."""
 SIGNAL_POLL_PERIOD = 0.1
 """Longest wall time (s) the executor waits before a SIGINT/SIGTERM is acted on."""
 
@@ -280,9 +283,14 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         executor = rclpy.get_global_executor()
         executor.add_node(node)
         managed = isinstance(node, LifecycleNode)
+        finalized_at: float | None = None
         while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
-            if managed and lifecycle_state(node) == "finalized":
+            if finalized_at is None and managed and lifecycle_state(node) == "finalized":
+                finalized_at = time.monotonic()
+            # Finalized by a manager: a little longer, so that the reply to its shutdown
+            # request is sent before the node goes away (it was lost now and then).
+            if finalized_at is not None and time.monotonic() - finalized_at > FINAL_REPLY_WAIT:
                 break
     except KeyboardInterrupt:
         pass
