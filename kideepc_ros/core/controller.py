@@ -392,8 +392,3 @@ class RecedingHorizonController:
         """(rank, required) of the input Hankel of depth L + n on the current data window."""
         window = self.data  # frozen after collection when hankel_update is fixed
         return pe_rank(window.inputs, self.pe_order), self.pe_order * N_INPUT
-
-
-def shift_plan(w: np.ndarray, block: int) -> np.ndarray:
-    """Shift a stacked sequence one block forward in time, repeating the last block."""
-    return np.concatenate([w[block:], w[-block:]])

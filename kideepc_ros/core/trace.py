@@ -179,12 +179,6 @@ def records_from_statuses(arrays: Iterable[Any], node: str | None = "/controller
             and (node is None or found == node)]
 
 
-def controllers_in(arrays: Iterable[Any]) -> list[str]:
-    """The fully qualified names of the controllers whose records ``arrays`` hold."""
-    names = {status_node(status.name) for array in arrays for status in array.status}
-    return sorted(name for name in names if name is not None)
-
-
 @dataclass
 class Trace:
     """A run: its tick records in order, and what only an offline run knows.
