@@ -108,10 +108,12 @@ controller:
     path_corner_tolerance: 0.05
     # a reference that starts further than this from the robot is followed with a WARN. [double] unit: m; > 0.0
     reference_start_distance: 1.0
-    # wall clock: a tick later than this, or whose odometry had to be carried forward further than this, is used for control but kept out of the data window (ours). [double] unit: s; > 0.0, <= 1.0
-    grid_tolerance: 0.03
+    # wall clock: a tick's data pair takes the state at its scheduled time interpolated between odometry samples at most this far apart; without such a pair it stays out of the data window (ours: a busy computer delays odometry by up to ~0.1 s now and then, and a column needs L pairs in a row). [double] unit: s; > 0.0, <= 1.0
+    odom_gap_tolerance: 0.15
     # wall: 20 Hz wall timer; sim: ROS time from /clock (set use_sim_time too). [string] unit: -; one of wall|sim
     clock_mode: wall
+    # wall clock: SCHED_FIFO priority of every thread once configured, so other work on the machine does not delay the ticks (as ros2_control's controller manager); WARN and normal priority where not permitted; 0: off (ours). [integer] unit: -; >= 0, <= 99
+    realtime_priority: 50
     # configure and activate at start-up (false: wait in 'unconfigured' for a lifecycle manager, as nav2's nodes do). [bool] unit: -
     autostart: true
     # publish cmd_vel as geometry_msgs/TwistStamped (nav2's and ros2_control's diff drive default on Jazzy) instead of Twist. [bool] unit: -

@@ -28,10 +28,14 @@ ugv_sim:
     clock_mode: wall
     # wall clock: odometry messages a second (the plant integrates the time that passed between them; common diff-drive bases publish at 50 Hz) (ours). [double] unit: Hz; > 0.0, <= 1000.0
     odom_rate: 50.0
+    # wall clock: a command acts from its publication time (published: a base on its own hardware, which a stall of this computer does not delay) or from when this node's callback receives it (received: a base sharing the busy computer) (ours). [string] unit: -; one of published|received
+    command_timing: published
     # sim clock: wall time to wait for the command before stepping anyway. [double] unit: s; > 0.0
     step_timeout: 1.0
     # odom (and, sim clock, /clock) subscribers to wait for before the first step, 10 s at most (kideepc demo asks for 2 when it records: the controller and the recorder). [integer] unit: -; >= 1, <= 100
     subscribers: 1
+    # wall clock: SCHED_FIFO priority of every thread once configured (the simulated base stands for hardware, which other work on the computer does not slow down); WARN and normal priority where not permitted; 0: off (ours). [integer] unit: -; >= 0, <= 99
+    realtime_priority: 50
     # configure and activate at start-up (false: wait in 'unconfigured' for a lifecycle manager). [bool] unit: -
     autostart: true
     # expect cmd_vel as geometry_msgs/TwistStamped (nav2's and ros2_control's diff drive default on Jazzy) instead of Twist. [bool] unit: -

@@ -8,7 +8,13 @@ import pytest
 from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.plant import SimulatedUGV
 from kideepc_ros.core.solvers import SolveResult
-from kideepc_ros.core.supervisor import OdomSample, Supervisor, carried_forward, interpolated
+from kideepc_ros.core.supervisor import (
+    OdomSample,
+    Supervisor,
+    carried_forward,
+    fitted,
+    interpolated,
+)
 from kideepc_ros.core.trace import Health, Phase
 
 pytestmark: list = []  # fast tier: no ROS, no install
@@ -255,16 +261,63 @@ def test_interpolated_between_the_samples_around_a_tick():
     assert interpolated(history, 0.01, 0.01) is None  # the samples are too far apart
 
 
-def test_wall_clock_late_ticks_stay_out_of_the_data_window():
+def _wall_ticks(supervisor, ticks, late=None, odometry_gap=None, work=0.002):
+    """``ticks`` wall-clock ticks at 20 Hz with odometry at 50 Hz of a robot whose speed
+    ramps up; tick k starts ``late(k)`` s late and publishes ``work`` s after it starts;
+    odometry stamped inside ``odometry_gap`` (start, end) is lost."""
+    def truth(t):
+        return np.array([0.1 * t + 0.05 * t * t, 0.0, 0.0, 0.1 + 0.1 * t, 0.0])
+
+    commands = []
+    for k in range(ticks):
+        scheduled = 0.05 * k
+        delay = late(k) if late is not None else 0.0
+        for i in range(50):  # every sample stamped before the tick's start has arrived
+            t = 0.02 * i
+            if scheduled - 0.05 < t <= scheduled + delay and not (
+                    odometry_gap and odometry_gap[0] <= t <= odometry_gap[1]):
+                supervisor.add_odometry(OdomSample(t, truth(t), t))
+        output = supervisor.tick(scheduled + delay, jitter=delay)
+        supervisor.commanded(scheduled + delay + work)
+        supervisor.finish(output)
+        commands.append(output.command)
+    return np.array(commands), truth
+
+
+def test_wall_clock_pairs_are_on_the_tick_grid_with_the_inputs_as_applied():
     supervisor = _supervisor(clock_mode="wall")
-    tolerance = supervisor.settings.grid_tolerance
-    state = np.array([0.0, 0.0, 0.0, 0.3, 0.0])
-    for k in range(12):  # odometry at 50 Hz, ticks at 20 Hz; the fourth tick starts late
-        for i in range(5):
-            t = 0.05 * k + 0.01 * i
-            if i % 2 == 0:
-                supervisor.add_odometry(OdomSample(t, carried_forward(state, t), t))
-        late = tolerance + 0.01 if k == 3 else 0.0
-        supervisor.finish(supervisor.tick(0.05 * k + 0.013, jitter=late))
-    assert supervisor.off_grid == 1
-    assert supervisor.core.data.count == 12 - 1 - 1  # the pending pair of the last tick too
+    late = {3: 0.03}  # the fourth tick starts 30 ms late: its command acts 32 ms late
+    commands, truth = _wall_ticks(supervisor, 12, late=lambda k: late.get(k, 0.0))
+    assert supervisor.off_grid == 0  # a late tick is no reason to lose its pair
+    window = supervisor.core.data
+    assert window.count == 11  # the last tick's pair waits for the odometry after it
+    # The states are those at the scheduled times, 0.05 k, whatever the tick's start.
+    states, inputs = window.states[-11:], window.inputs[-11:]  # oldest first
+    np.testing.assert_allclose(states[:, 0], [truth(0.05 * k)[0] for k in range(11)],
+                               atol=1e-5)  # a linear interpolation of a parabola: 5e-6 off
+    # The inputs are what the plant had over each period: the previous command until the
+    # tick's command was published.
+    share = (0.03 + 0.002) / 0.05
+    np.testing.assert_allclose(inputs[3], share * commands[2] + (1 - share) * commands[3])
+    share = 0.002 / 0.05
+    np.testing.assert_allclose(inputs[5], share * commands[4] + (1 - share) * commands[5])
+
+
+def test_wall_clock_velocities_are_fitted_with_the_bend_where_a_command_acts():
+    # v bends at 0.051 s (when the tick at 0.05 s published); odometry every 20 ms.
+    def v(t):
+        return 0.2 + 0.5 * t + 2.0 * max(0.0, t - 0.051)
+
+    history = [OdomSample(t, np.array([0.0, 0.0, 0.0, v(t), 0.0]), t)
+               for t in (0.0, 0.02, 0.04, 0.06, 0.08)]
+    state = fitted(history, 0.05, 0.05, since=0.001, switch=0.051)
+    assert state[3] == pytest.approx(v(0.05), abs=1e-9)
+    # Interpolation across the bend misses it.
+    assert abs(interpolated(history, 0.05, 0.05)[3] - v(0.05)) > 5e-3
+
+
+def test_wall_clock_a_tick_without_odometry_around_it_stays_out_of_the_data_window():
+    supervisor = _supervisor(clock_mode="wall")
+    _wall_ticks(supervisor, 12, odometry_gap=(0.13, 0.31))  # 0.12 ... 0.32: 200 ms apart
+    assert supervisor.off_grid == 4  # the ticks at 0.15 ... 0.3 s: no bracket in 150 ms
+    assert supervisor.core.data.count == 12 - 1 - 4

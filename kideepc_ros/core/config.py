@@ -190,12 +190,20 @@ class ControllerSettings:
     reference_start_distance: float = _spec(1.0, "m", "a reference that starts further than "
                                             "this from the robot is followed with a WARN",
                                             low=0.0, low_open=True, node_only=True)
-    grid_tolerance: float = _spec(0.03, "s", "wall clock: a tick later than this, or whose "
-                                  "odometry had to be carried forward further than this, is "
-                                  "used for control but kept out of the data window (ours)",
-                                  low=0.0, high=1.0, low_open=True, node_only=True)
+    odom_gap_tolerance: float = _spec(0.15, "s", "wall clock: a tick's data pair takes the "
+                                      "state at its scheduled time interpolated between "
+                                      "odometry samples at most this far apart; without such "
+                                      "a pair it stays out of the data window (ours: a busy "
+                                      "computer delays odometry by up to ~0.1 s now and then, "
+                                      "and a column needs L pairs in a row)",
+                                      low=0.0, high=1.0, low_open=True, node_only=True)
     clock_mode: str = _spec("wall", "-", "wall: 20 Hz wall timer; sim: ROS time from /clock "
                             "(set use_sim_time too)", choices=("wall", "sim"), node_only=True)
+    realtime_priority: int = _spec(50, "-", "wall clock: SCHED_FIFO priority of every thread "
+                                   "once configured, so other work on the machine does not "
+                                   "delay the ticks (as ros2_control's controller manager); "
+                                   "WARN and normal priority where not permitted; 0: off "
+                                   "(ours)", low=0, high=99, node_only=True)
     autostart: bool = _spec(True, "-", "configure and activate at start-up (false: wait in "
                             "'unconfigured' for a lifecycle manager, as nav2's nodes do)",
                             node_only=True)
@@ -237,12 +245,22 @@ class SimSettings:
                              "integrates the time that passed between them; common "
                              "diff-drive bases publish at 50 Hz) (ours)", low=0.0, high=1000.0,
                              low_open=True)
+    command_timing: str = _spec("published", "-", "wall clock: a command acts from its "
+                                "publication time (published: a base on its own hardware, "
+                                "which a stall of this computer does not delay) or from when "
+                                "this node's callback receives it (received: a base sharing "
+                                "the busy computer) (ours)", choices=("published", "received"))
     step_timeout: float = _spec(1.0, "s", "sim clock: wall time to wait for the command "
                                 "before stepping anyway", low=0.0, low_open=True)
     subscribers: int = _spec(1, "-", "odom (and, sim clock, /clock) subscribers to wait for "
                              "before the first step, 10 s at most (kideepc demo asks for 2 "
                              "when it records: the controller and the recorder)", low=1,
                              high=100)
+    realtime_priority: int = _spec(50, "-", "wall clock: SCHED_FIFO priority of every thread "
+                                   "once configured (the simulated base stands for hardware, "
+                                   "which other work on the computer does not slow down); "
+                                   "WARN and normal priority where not permitted; 0: off "
+                                   "(ours)", low=0, high=99)
     autostart: bool = _spec(True, "-", "configure and activate at start-up (false: wait in "
                             "'unconfigured' for a lifecycle manager)")
     stamped_commands: bool = _spec(False, "-", "expect cmd_vel as geometry_msgs/TwistStamped "

@@ -109,6 +109,9 @@ class RecedingHorizonController:
         self.tracking_step = -1
         self._reference_start = 0
         self._pending: tuple[np.ndarray, np.ndarray, bool] | None = None
+        self._filled: list[tuple[np.ndarray, np.ndarray]] = []
+        """Pairs at grid times after the pending one that no tick ran at (see
+        :meth:`fill_skipped`), recorded with it."""
         self._joins = False  # the next pair pushed into the data window joins its predecessor
         self._rebased = False
         self._resync_needed = 0
@@ -152,12 +155,27 @@ class RecedingHorizonController:
         if self.phase != COLLECTING and steps > 0:
             self._reference_start -= steps
 
-    def revise_pending(self, state: np.ndarray | None, trusted: bool) -> None:
-        """Replace the state of the last step's pair, before the next step records it.
+    def fill_skipped(self, pairs: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        """Pairs ``(u, x)`` ((2,), (5,)) for the grid times after the pending pair at which no
+        tick ran (a stalled timer skipped them): recorded after it, as if the ticks had run,
+        so the data window and the initial window stay on the grid. They enter the data
+        window only when the pending pair does. :meth:`advance_reference` still moves the
+        reference on."""
+        for u, x in pairs:
+            x = np.array(x, dtype=float)
+            before = self._filled[-1][1] if self._filled else self._pending[1]
+            x[2] = before[2] + _wrap(x[2] - before[2])
+            self._filled.append((np.asarray(u, dtype=float), x))
 
-        The supervisor knows the state at the last tick better once the odometry after it
-        has arrived (interpolation instead of extrapolation): ``state`` (5,), or None to keep
-        the estimate; ``trusted`` decides whether the pair enters the data window (3c).
+    def revise_pending(self, state: np.ndarray | None, trusted: bool,
+                       applied: np.ndarray | None = None) -> None:
+        """Replace the last step's pair, before the next step records it.
+
+        The supervisor knows the pair better once the odometry after it has arrived: the
+        state at the last tick (interpolation instead of extrapolation), ``state`` (5,), and
+        the input the plant actually had over the period (the command acts from when it was
+        published), ``applied`` (2,); None keeps what the step had. ``trusted`` decides
+        whether the pair enters the data window (3c).
         """
         if self._pending is None:
             return
@@ -165,12 +183,14 @@ class RecedingHorizonController:
         if state is not None:
             state = np.array(state, dtype=float)
             state[2] = old[2] + _wrap(state[2] - old[2])  # on the unwrapped heading
-        self._pending = (u, old if state is None else state, trusted)
+        self._pending = (u if applied is None else np.asarray(applied, dtype=float),
+                         old if state is None else state, trusted)
 
     def mark_gap(self) -> None:
         """Measurements were missing or invalid: forget the pending pair and rebuild the
         initial window from T_ini + 1 fresh consecutive samples before solving again."""
         self._pending = None
+        self._filled = []
         self._resync_needed = self.settings.t_ini + 1
 
     def unwrap(self, state: np.ndarray) -> np.ndarray:
@@ -197,11 +217,15 @@ class RecedingHorizonController:
         start = time.perf_counter()
         state = self.unwrap(state)
         if self._pending is not None:
-            u_prev, x_prev, on_grid = self._pending
-            if on_grid and (self.phase == COLLECTING or self.settings.hankel_update == "sliding"):
-                self._record(u_prev, x_prev)
-            self._joins = on_grid
-            self.recent.push(u_prev, x_prev)
+            on_grid = self._pending[2]
+            pairs = [self._pending[:2], *self._filled]
+            self._filled = []
+            recording = self.phase == COLLECTING or self.settings.hankel_update == "sliding"
+            for u_prev, x_prev in pairs:
+                if on_grid and recording:
+                    self._record(u_prev, x_prev)
+                self._joins = on_grid
+                self.recent.push(u_prev, x_prev)
         else:
             self._joins = False
         if self._resync_needed:
@@ -289,7 +313,8 @@ class RecedingHorizonController:
         return cache[2][offset:offset + count].copy()
 
     def _last_pose(self) -> np.ndarray:
-        pending = self._pending[1] if self._pending is not None else self.recent.states[-1]
+        pending = (self._filled[-1][1] if self._filled else self._pending[1]
+                   if self._pending is not None else self.recent.states[-1])
         return pending[:N_KIN]
 
     def _track(self, state: np.ndarray) -> StepResult:

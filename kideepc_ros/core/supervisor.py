@@ -54,6 +54,11 @@ REBASE_SAMPLES = 3
 one, that make a re-based frame (a single outlier is a glitch)."""
 HISTORY = 16
 """Odometry samples kept for interpolating the state at a past tick."""
+FIT_REACH = 0.05
+"""Odometry within this of a tick's time (s) enters the fit of its velocities (:func:`fitted`):
+about two samples each side at 50 Hz, close enough for a bent line to fit the lag's curve."""
+COMMAND_LOG = 8
+"""Commands remembered for the inputs the plant actually had over a sample period."""
 NOTE_TICKS = 20
 """Ticks a one-off event (a refused reference, a glitch) stays in the diagnostics (1 s)."""
 
@@ -117,6 +122,40 @@ def interpolated(history: Sequence[OdomSample], when: float,
     return state
 
 
+def fitted(history: Sequence[OdomSample], when: float, widest: float, since: float,
+           switch: float, reach: float = FIT_REACH) -> np.ndarray | None:
+    """The state at ``when`` from the odometry around it, knowing that the command changed at
+    ``since`` (before ``when``) and at ``switch`` (at or after it).
+
+    The velocities are smooth between command changes and bend where one acts, so they are a
+    least-squares fit of ``a + b (t - when) + c max(0, t - switch)`` to the samples within
+    ``reach`` of ``when`` and after ``since`` (a line bent at ``switch``): exact to second
+    order without noise, and an average of several samples with it. Interpolating across the
+    bend instead misses the bend's share (about |du| / tau * dt / 2, 1-2 mm/s at 50 Hz
+    odometry), which is inconsistent data for the Hankel matrices. The pose is interpolated
+    (it does not bend), as are the velocities when fewer than three samples are in reach.
+    None when no two samples at most ``widest`` apart bracket ``when``.
+    """
+    pose = interpolated(history, when, widest)
+    if pose is None:
+        return None
+    near = [sample for sample in history
+            if since < sample.stamp and abs(sample.stamp - when) <= reach]
+    if len(near) < 3 or near[0].stamp > when:
+        return pose
+    t = np.array([sample.stamp - when for sample in near])
+    columns = [np.ones_like(t), t]
+    if t[-1] > switch - when:
+        columns.append(np.maximum(0.0, t - (switch - when)))
+    design = np.column_stack(columns)
+    if len(near) <= design.shape[1] - 1 or np.linalg.matrix_rank(design) < design.shape[1]:
+        return pose
+    velocities = np.array([sample.state[3:] for sample in near])
+    coefficients = np.linalg.lstsq(design, velocities, rcond=None)[0]
+    pose[3:] = coefficients[0]
+    return pose
+
+
 def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -167,8 +206,10 @@ class Supervisor:
         self._pe_phase = ""
         self._good: OdomSample | None = None  # the last accepted valid sample
         self._history: deque[OdomSample] = deque(maxlen=HISTORY)
-        self._previous_tick: tuple[float, float, bool] | None = None
-        """(start time, scheduled time, started on time) of the last tick that stepped."""
+        self._previous_tick: float | None = None
+        """Scheduled time of the last tick that stepped (wall clock)."""
+        self._commands: deque[tuple[float, np.ndarray]] = deque(maxlen=COMMAND_LOG)
+        """(publication time, command) of the last ticks' commands, oldest first."""
         self._candidates: list[OdomSample] = []
         self._events: list[tuple[Health, str, int]] = []
         self._awaiting_reference = False
@@ -339,20 +380,23 @@ class Supervisor:
                     self._in_gap = True
             self._used_stamp = None
             self._previous_tick = None
+            self._commands.append((now - jitter, np.zeros(N_INPUT)))
             output.notes.append((Health.WARN, f"stopped: {problem}"))
         else:
             odom = self._odom
             self._had_odom, self._in_gap = True, False
             self._used_stamp = odom.stamp
-            ahead = 0.0 if self.lockstep else max(0.0, now - odom.stamp)
-            state = self.core.unwrap(carried_forward(odom.state, ahead))
             if self.lockstep:
+                state = self.core.unwrap(odom.state)
                 self.off_grid += mismatch
                 result = self.core.step(state, trusted=not mismatch)
             else:
-                self._record_previous_tick(now, now - jitter)
+                scheduled = now - jitter
+                self._record_previous_tick(scheduled)
+                state = self.core.unwrap(self._state_at(scheduled, odom))
                 result = self.core.step(state, trusted=False)  # decided at the next tick
-                self._previous_tick = (now, now - jitter, jitter <= settings.grid_tolerance)
+                self._previous_tick = scheduled
+            self._commands.append((now - jitter, result.u.copy()))
             output.result = result
             output.command = result.u
             _fill(record, state, result)
@@ -365,6 +409,14 @@ class Supervisor:
         record.u_v, record.u_omega = float(output.command[0]), float(output.command[1])
         self._update_pe_rank(record)
         return output
+
+    def commanded(self, at: float) -> None:
+        """The command of the last :meth:`tick` was published at ``at`` (s, the tick clock;
+        without this call: at the tick's scheduled time). The wall clock's data pairs take
+        the input the plant had over each sample period from these times (see
+        :meth:`_record_previous_tick`)."""
+        if self._commands:
+            self._commands[-1] = (at, self._commands[-1][1])
 
     def finish(self, output: TickOutput, work_time: float | None = None) -> TickOutput:
         """Close the tick: work time (s, default: since :meth:`tick` started), deadline check,
@@ -421,26 +473,64 @@ class Supervisor:
             return "", abs(age) > half
         return "", self._used_stamp is not None and odom.stamp <= self._used_stamp
 
-    def _record_previous_tick(self, now: float, scheduled: float) -> None:
-        """Wall clock: the previous tick's pair enters the data window with the state at its
-        own tick time interpolated between the odometry samples around it (more accurate than
-        the estimate carried forward at the time), if its tick started on time, the odometry
-        brackets it within one period and this tick follows it by one period; else it is
-        kept out (``off_grid``). Skipped ticks move the reference on (it keeps the clock's
-        pace, as the robot does)."""
-        if self._previous_tick is None:
+    def _state_at(self, when: float, odom: OdomSample) -> np.ndarray:
+        """The state at ``when`` (a tick's scheduled time): interpolated when odometry on
+        both sides of it has arrived (a late tick), else the newest sample before it carried
+        forward (the unicycle with v and omega held)."""
+        if odom.stamp > when:
+            state = interpolated(self._history, when, self.settings.odom_gap_tolerance)
+            if state is not None:
+                return state
+        return carried_forward(odom.state, when - odom.stamp)
+
+    def _applied_input(self, start: float, end: float) -> np.ndarray:
+        """The mean command the plant had over ``[start, end]`` (s), from the publication
+        times: a command acts from when it was published until the next one (before the
+        first one remembered: zero)."""
+        total = np.zeros(N_INPUT)
+        in_force, since = np.zeros(N_INPUT), start
+        for published, command in self._commands:
+            if published > since:
+                total += in_force * (min(published, end) - since)
+                since = min(published, end)
+            in_force = command
+        total += in_force * (end - since)
+        return total / (end - start)
+
+    def _record_previous_tick(self, scheduled: float) -> None:
+        """Wall clock: the previous tick's pair enters the data window on the controller's
+        own grid: the state at the previous tick's scheduled time, interpolated between the
+        odometry samples around it, and the input the plant actually had over the period
+        that followed (the commands as published: a late tick's command acts for part of its
+        period only). Grid times in between at which the timer skipped a tick are filled in
+        alike. The pairs are kept out (``off_grid``) when no two odometry samples at most
+        ``odom_gap_tolerance`` apart bracket one of those times. Skipped ticks move the
+        reference on (it keeps the clock's pace, as the robot does)."""
+        previous = self._previous_tick
+        if previous is None:
             return
-        tick_time, previous_scheduled, on_time = self._previous_tick
-        period = self.settings.sample_time
+        period, widest = self.settings.sample_time, self.settings.odom_gap_tolerance
         # On the timer's schedule, not the start times: a late tick is no skipped one.
-        skipped = max(0, round((scheduled - previous_scheduled) / period) - 1)
+        skipped = max(0, round((scheduled - previous) / period) - 1)
+        grid = [previous + i * period for i in range(skipped + 1)]
+        switches = [t for t, _ in self._commands]
+        states = []
+        for when in grid:
+            since = max((t for t in switches if t < when), default=-math.inf)
+            switch = min((t for t in switches if t >= when), default=math.inf)
+            states.append(fitted(self._history, when, widest, since, switch))
+        trusted = all(state is not None for state in states)
+        self.off_grid += not trusted
+        self.core.revise_pending(states[0], trusted, self._applied_input(grid[0], grid[0] + period))
         if skipped:
+            # The timer skipped these ticks (the previous one ran past them): their pairs are
+            # filled in from the odometry and the command held meanwhile.
             self.skipped_ticks += skipped
             self.core.advance_reference(skipped)
-        state = interpolated(self._history, tick_time, period)
-        trusted = on_time and state is not None and not skipped
-        self.off_grid += not trusted
-        self.core.revise_pending(state, trusted)
+            if trusted:
+                self.core.fill_skipped([(self._applied_input(when, when + period), state)
+                                        for when, state in zip(grid[1:], states[1:],
+                                                               strict=True)])
 
     def _assess(self, result: StepResult) -> list[tuple[Health, str]]:
         if result.phase == Phase.RESYNC:

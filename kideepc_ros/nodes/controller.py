@@ -41,7 +41,7 @@ from ..core.config import ControllerSettings
 from ..core.controller import StepResult
 from ..core.supervisor import OdomSample, Supervisor
 from ..core.trace import status_name
-from . import messages
+from . import messages, realtime
 from .common import autostart, declare_settings, freeze_heap, keep_use_sim_time, run_node
 from .path_cdr import PathPublisher, path_length
 from .ticks import LockstepTicks, WallTicks, tick_source
@@ -102,6 +102,8 @@ class ControllerNode(LifecycleNode):
                            self.create_subscription(Path, "~/reference", self._on_reference,
                                                     10, raw=True)]
         freeze_heap()  # the built problem lives until cleanup: keep the collector off it
+        if not self.lockstep:
+            realtime.apply(self, s.realtime_priority)
         return SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -204,6 +206,8 @@ class ControllerNode(LifecycleNode):
         start = time.perf_counter()
         output = self.supervisor.tick(tick_ns * 1e-9, jitter_ns * 1e-9)
         self.cmd_pub.publish(self._command(output.command, tick_ns))
+        if not self.lockstep:
+            self.supervisor.commanded(self.get_clock().now().nanoseconds * 1e-9)
         if output.result is not None:
             self._publish_paths(tick_ns, output.result)
         self.supervisor.finish(output, time.perf_counter() - start)

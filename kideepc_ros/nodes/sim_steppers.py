@@ -3,7 +3,11 @@
 - :class:`RealTimePlant` (``clock_mode: wall``): a robot in real time. The plant integrates
   exactly the time that passed on the node's clock (command held, velocity lags solved
   exactly) up to each odometry message (``odom_rate``, 50 Hz) and up to each new command, so
-  a late timer never loses simulated time and a command acts from the moment it arrives.
+  a late timer never loses simulated time. A command acts from its publication time
+  (``command_timing: published``, the default: a robot's base runs on its own hardware, so a
+  stall of this computer does not delay it; a command that arrives after the plant already
+  moved past that time acts from its arrival) or from its arrival (``received``: a base that
+  shares the busy computer).
 - :class:`LockstepPlant` (``clock_mode: sim``): the node owns ROS time and publishes
   ``/clock``. Step k: publish the odometry stamped k Ts, then ``/clock`` = k Ts; wait for the
   next ``cmd_vel`` (the command for step k), apply it for one Euler step of Ts (the paper's
@@ -66,6 +70,7 @@ class RealTimePlant:
         if self._ran:
             self._plant_ns = self._now_ns()  # the paused time is not simulated
         self._wait_start = time.monotonic()
+        self._guard = self.node.create_guard_condition(self._publish)
         self._timer = self.node.create_timer(1.0 / self.node.settings.odom_rate, self._on_timer)
 
     def stop(self) -> None:
@@ -74,6 +79,7 @@ class RealTimePlant:
         self._ran = self._plant_ns is not None
         if self._timer is not None:
             self.node.destroy_timer(self._timer)
+            self.node.destroy_guard_condition(self._guard)
             self._timer = None
 
     def _now_ns(self) -> int:
@@ -86,14 +92,31 @@ class RealTimePlant:
         self.node.plant.advance_held(self._plant_ns * 1e-9, now_ns * 1e-9, self.node.command)
         self._plant_ns = now_ns
 
-    def on_command(self, value: np.ndarray) -> None:
-        """Integrate up to now with the old command, then switch to the new one."""
+    def on_command(self, value: np.ndarray, published_ns: int | None = None) -> None:
+        """Integrate with the old command up to when the new one acts, then switch to it.
+
+        It acts from ``published_ns`` (its publication time, ``command_timing: published``)
+        or, when that is None or not within ``cmd_timeout`` before now, from now (its
+        receipt); never before the plant's time, which cannot be rewound.
+        """
         now_ns = self._now_ns()
+        acts_ns = now_ns
+        timeout_ns = self.node.settings.cmd_timeout * 1e9
+        if published_ns is not None and 0 <= now_ns - published_ns <= timeout_ns:
+            acts_ns = max(published_ns, self._plant_ns or published_ns)
         if self._timer is not None:  # paused: the plant does not move
-            self._advance_to(now_ns)
-        self.node.command.set(value, now_ns * 1e-9)
+            self._advance_to(acts_ns)
+        self.node.command.set(value, acts_ns * 1e-9)
 
     def _on_timer(self) -> None:
+        # Publish after the commands that arrived with this timer (a guard condition is served
+        # after the node's ready subscriptions; rclpy serves timers first): after a stall they
+        # then act from their publication times, not after the odometry integrated past them.
+        self._guard.trigger()
+
+    def _publish(self) -> None:
+        if self._timer is None:
+            return  # stopped since the timer ran
         node, now_ns = self.node, self._now_ns()
         if self._plant_ns is None:
             # The robot rests until every expected odom subscriber (e.g. a recorder) is
@@ -146,8 +169,9 @@ class LockstepPlant:
     def _sim_time(self) -> float:
         return self.k * self._step_ns * 1e-9
 
-    def on_command(self, value: np.ndarray) -> None:
-        """The command for step k: apply it and step at once if the step waits for it."""
+    def on_command(self, value: np.ndarray, published_ns: int | None = None) -> None:
+        """The command for step k: apply it and step at once if the step waits for it (its
+        publication time does not matter: ROS time waits for it)."""
         self.node.command.set(value, self._sim_time())
         self._command_waiting = True
         if self._waiting and self._timer is not None:

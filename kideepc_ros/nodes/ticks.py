@@ -28,18 +28,31 @@ OnTick = Callable[[int, int], None]
 
 
 class WallTicks:
-    """A timer of period ``period_ns`` on ``node``'s clock."""
+    """A timer of period ``period_ns`` on ``node``'s clock; each tick runs after the messages
+    that arrived with it.
+
+    rclpy's executor serves a ready timer before the node's ready subscriptions. After the
+    machine stalled (the timer and odometry both due), the tick would use the odometry from
+    before the stall, already older than ``odom_timeout``, and the robot would stop for a
+    resync. So the timer only notes the tick and triggers a guard condition; guard conditions
+    are served after the subscriptions that were ready with the timer, so the tick then sees
+    the newest odometry. The tick's time is when it runs.
+    """
 
     def __init__(self, node: Node, period_ns: int, on_tick: OnTick) -> None:
         self._node = node
         self._period_ns = period_ns
         self._on_tick = on_tick
+        self._due_ns: int | None = None
+        self._guard = node.create_guard_condition(self._run_due)
         self._timer = node.create_timer(period_ns * 1e-9, self._on_timer)
         self._expected_ns = self._now_ns() + period_ns
 
     def close(self) -> None:
-        """Stop ticking for good (the node deactivates): the timer is destroyed."""
+        """Stop ticking for good (the node deactivates): timer and guard are destroyed."""
+        self._due_ns = None
         self._node.destroy_timer(self._timer)
+        self._node.destroy_guard_condition(self._guard)
 
     def _now_ns(self) -> int:
         return self._node.get_clock().now().nanoseconds
@@ -51,6 +64,14 @@ class WallTicks:
         now_ns, scheduled_ns = self._now_ns(), self._expected_ns
         until_next = self._timer.time_until_next_call()
         self._expected_ns = now_ns + (until_next if until_next is not None else self._period_ns)
+        self._due_ns = scheduled_ns
+        self._guard.trigger()
+
+    def _run_due(self) -> None:
+        if self._due_ns is None:
+            return
+        scheduled_ns, self._due_ns = self._due_ns, None
+        now_ns = self._now_ns()
         self._on_tick(now_ns, now_ns - scheduled_ns)
 
 

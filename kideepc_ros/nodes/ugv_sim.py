@@ -21,7 +21,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 
 from ..core.config import SimSettings
 from ..core.plant import HeldCommand, SimulatedUGV
-from . import messages
+from . import messages, realtime
 from .common import autostart, declare_settings, keep_use_sim_time, run_node
 from .sim_steppers import LockstepPlant, RealTimePlant, plant_stepper
 
@@ -52,6 +52,8 @@ class UgvSimNode(LifecycleNode):
         self.cmd_sub = self.create_subscription(messages.command_type(s.stamped_commands),
                                                 "cmd_vel", self._on_cmd, 10)
         self.stepper = plant_stepper(self)
+        if s.clock_mode == "wall":
+            realtime.apply(self, s.realtime_priority)
         self.get_logger().info(
             f"UGV sim: Ts={s.sample_time} s, tau_v={s.tau_v} s, tau_omega={s.tau_omega} s, "
             f"clock {s.clock_mode}, cmd_timeout {s.cmd_timeout} s")
@@ -89,8 +91,10 @@ class UgvSimNode(LifecycleNode):
         self.destroy_subscription(self.cmd_sub)
         self.stepper = None
 
-    def _on_cmd(self, msg) -> None:
-        self.stepper.on_command(self.plant.clip(messages.twist_command(msg)))
+    def _on_cmd(self, msg, info: dict) -> None:
+        published = (info.get("source_timestamp") if self.settings.command_timing == "published"
+                     else None)
+        self.stepper.on_command(self.plant.clip(messages.twist_command(msg)), published)
 
     def publish_odom(self, stamp_ns: int) -> None:
         """The measured state as odometry stamped ``stamp_ns``."""

@@ -1,0 +1,69 @@
+"""Real-time scheduling for the wall-clock nodes: SCHED_FIFO for every thread of the process.
+
+On a machine with other work (planners, perception, a build), a timer callback of a normal
+process waits for the CPU: measured here with two CPU-bound processes on the two cores, a
+10 ms sleep woke up to 63 ms late (p99), against 10 ms under SCHED_FIFO. A late tick moves the
+controller's sample off its grid and delays the command, which the robot then feels as an
+input disturbance. Robot software raises the priority of its control loop for that reason
+(ros2_control's controller manager runs at SCHED_FIFO 50 and warns when it cannot); this does
+the same for ``controller`` and ``ugv_sim`` (the simulated base stands for hardware, which
+other work on the computer would not slow down).
+
+Every thread gets the priority, not only the caller: the odometry arrives on DDS's receive
+threads, created when the node was, before this runs. Lock-stepped (sim-clock) runs keep the
+normal policy: ROS time waits for the controller there, and two FIFO processes stepping each
+other as fast as they can would starve the rest of the machine.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def raise_priority(priority: int) -> str:
+    """Put every thread of this process under SCHED_FIFO at ``priority`` (1-99; 0: leave
+    the policy alone).
+
+    Returns:
+        '' on success (or for 0), else why it could not be done (e.g. no ``CAP_SYS_NICE``
+        and no ``rtprio`` limit), for a WARN: the node then runs at normal priority.
+    """
+    if priority <= 0:
+        return ""
+    if not hasattr(os, "sched_setscheduler"):
+        return "SCHED_FIFO is not available on this platform"
+    param = os.sched_param(priority)
+    try:
+        threads = [int(entry.name) for entry in Path("/proc/self/task").iterdir()]
+    except OSError:
+        threads = [0]
+    for thread in threads:
+        try:
+            os.sched_setscheduler(thread, os.SCHED_FIFO, param)
+        except ProcessLookupError:
+            continue  # the thread ended meanwhile
+        except OSError as error:
+            return (f"could not set SCHED_FIFO priority {priority} ({error.strerror}): "
+                    "running at normal priority, ticks may start late under load (allow "
+                    "it with an rtprio limit or CAP_SYS_NICE, or set realtime_priority: 0)")
+    return ""
+
+
+def current_policy() -> tuple[str, int]:
+    """(policy name, priority) of the calling thread, for the start-up log."""
+    policy = os.sched_getscheduler(0)
+    names = {os.SCHED_OTHER: "SCHED_OTHER", os.SCHED_FIFO: "SCHED_FIFO",
+             os.SCHED_RR: "SCHED_RR"}
+    return names.get(policy, str(policy)), os.sched_getparam(0).sched_priority
+
+
+def apply(node, priority: int) -> None:
+    """:func:`raise_priority` for ``node``'s process, logged: INFO with the policy it runs
+    under, or WARN with why the priority could not be raised."""
+    problem = raise_priority(priority)
+    if problem:
+        node.get_logger().warn(problem)
+    elif priority > 0:
+        policy, level = current_policy()
+        node.get_logger().info(f"scheduling: {policy} priority {level}, all threads")
