@@ -3,7 +3,9 @@
 The timing is whatever this machine gives (other tests may run beside it), so the bound is
 loose against the lock-stepped figure (3 mm): what it catches is the wall-clock loop losing
 the figure-eight (it tracked at 0.3-0.5 m before the plant integrated real time and the data
-window kept off-grid samples out).
+window kept off-grid samples out) or its data going inconsistent again (0.014-0.03 m under
+load before the pairs took the inputs as applied). The timing effects themselves are tested
+deterministically without ROS in test_core_wall_clock.py.
 """
 
 from __future__ import annotations
@@ -21,8 +23,8 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 SETTINGS = load_controller_settings()
 TRACKING_TICKS = 400
 """20 s of tracking after the 7.5 s collection."""
-MEAN_ERROR_BOUND = 0.02
-"""m: about 6x the lock-stepped figure; the wall-clock loop measured 0.004-0.006 m."""
+MEAN_ERROR_BOUND = 0.012
+"""m: about 4x the lock-stepped figure; the wall-clock loop measured 0.004-0.005 m."""
 
 
 def test_wall_clock_closed_loop_tracks(ros: RosSession) -> None:  # noqa: F811

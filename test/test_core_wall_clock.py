@@ -1,0 +1,40 @@
+"""The wall-clock loop without ROS (core.wall_clock): a loaded computer's timing, replayed."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from kideepc_ros.core.config import ControllerSettings, SimSettings
+from kideepc_ros.core.metrics import summarize
+from kideepc_ros.core.wall_clock import LOADED, TimingModel, run_wall_clock
+
+pytestmark: list = []  # fast tier: no ROS, no install
+
+STEPS = 400
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_loaded_timing_tracks_like_an_idle_one(seed):
+    # Stalls of up to 80 ms ~once a second: late ticks, skipped ticks, late odometry. The
+    # loop kept the off-grid samples out and used the commands as if they acted on time,
+    # which gave 0.008 m here; the pairs on the tick grid with the inputs as applied give
+    # 0.004 m, the idle figure.
+    loaded = run_wall_clock(ControllerSettings(), SimSettings(), STEPS,
+                            dataclasses.replace(LOADED, seed=seed))
+    idle = run_wall_clock(ControllerSettings(), SimSettings(), STEPS, TimingModel())
+    late = np.array([record.jitter_ms for record in loaded.records])
+    assert late.max() > 30.0 and loaded.records[-1].skipped_ticks > 0  # it was loaded
+    error, idle_error = (summarize(trace, STEPS)["mean_error_m"] for trace in (loaded, idle))
+    assert idle_error < 0.005
+    assert error < 1.3 * idle_error, (error, idle_error)
+    assert summarize(loaded, STEPS)["solver_failures"] == 0
+    # Nearly every pair stays in the data window: a break costs L columns.
+    assert loaded.records[-1].off_grid < 0.02 * len(loaded.records)
+
+
+def test_the_timing_model_is_deterministic():
+    runs = [run_wall_clock(ControllerSettings(method="nmpc"), SimSettings(), 100, LOADED)
+            for _ in range(2)]
+    first, second = ([(r.stamp, r.x, r.u_v) for r in run.records] for run in runs)
+    assert first == second
