@@ -6,9 +6,9 @@ ugv_sim:
   ros__parameters:
     # Euler step Ts of the plant. [double] unit: s; > 0.0, <= 1.0
     sample_time: 0.05
-    # linear-velocity lag. [double] unit: s; > 0.0
+    # linear-velocity lag; writable while running (wall clock and sim clock alike: a payload changes the robot, the controller is not told). [double] unit: s; > 0.0
     tau_v: 0.3
-    # angular-velocity lag. [double] unit: s; > 0.0
+    # angular-velocity lag; writable while running. [double] unit: s; > 0.0
     tau_omega: 0.2
     # start (p_x, p_y, theta). [double[]] unit: m, m, rad
     initial_pose: [0.0, 0.0, 0.0]

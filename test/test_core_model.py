@@ -4,12 +4,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from kideepc_ros.core.config import SimSettings
 from kideepc_ros.core.model import (
     UnicycleModel,
     VelocityLagDynamics,
     f_kin,
     rollout_kinematics,
 )
+from kideepc_ros.core.plant import SimulatedUGV
 
 pytestmark: list = []  # fast tier: no ROS, no install
 
@@ -53,3 +55,20 @@ def test_rollout_matches_repeated_kinematics():
     for k in range(8):
         pose = f_kin(pose, x_dyn[k], 0.05)
         np.testing.assert_allclose(poses[k], pose)
+
+
+def test_trapezoidal_kinematics_follow_a_continuously_moving_robot():
+    # The exact real-time plant, sampled every Ts, under a changing command: the rule that
+    # uses the mean velocity over each step predicts its poses far better than Euler's.
+    plant = SimulatedUGV(SimSettings())
+    states = [plant.state.copy()]
+    for k in range(40):
+        plant.advance(0.05, np.array([1.0 if k < 20 else 0.2, 0.8 if k < 10 else -0.5]))
+        states.append(plant.state.copy())
+    states = np.array(states)
+    errors = {}
+    for rule in ("euler", "trapezoidal"):
+        poses = rollout_kinematics(states[0, :3], states[:-1, 3:], 0.05, rule)
+        errors[rule] = np.abs(poses[:-1, :2] - states[1:-1, :2]).max()
+    assert errors["trapezoidal"] < 0.1 * errors["euler"], errors
+    assert errors["trapezoidal"] < 2e-3

@@ -33,16 +33,17 @@ class ConfigError(ValueError):
 
 def _spec(default, unit: str, description: str, *, low=None, high=None, choices=None,
           length: int | None = None, low_open: bool = False, node_only: bool = False,
-          required: bool = False):
+          required: bool = False, writable: bool = False):
     """Field with the metadata used for validation, ROS parameter descriptors and the YAML files.
 
     ``low``/``high`` bound a number (each element of a list); ``low_open`` makes the lower bound
     strict. ``choices`` lists the allowed strings; ``required`` refuses an empty string.
-    ``length`` fixes the length of a list (``None``: any).
+    ``length`` fixes the length of a list (``None``: any). ``writable``: the node lets it be
+    set while it runs (every other parameter is read-only).
     """
     meta = {"unit": unit, "description": description, "low": low, "high": high,
             "choices": choices, "length": length, "low_open": low_open, "node_only": node_only,
-            "required": required}
+            "required": required, "writable": writable}
     if isinstance(default, list):
         return field(default_factory=lambda: list(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -87,6 +88,13 @@ class ControllerSettings:
                                 "the states from the inputs, the state at k = 0 and 1 (needs "
                                 "rank m L + n + 1); auto: regression for KiDeePC, pca for "
                                 "DeePC", choices=("auto", "pca", "regression"))
+    kinematics: str = _spec("auto", "-", "KiDeePC's pose propagation (3d): euler (the paper's, "
+                            "exact for its Euler-stepped plant), trapezoidal (mean velocity "
+                            "over each step: second order for a robot that moves "
+                            "continuously), auto: euler on the sim clock, trapezoidal on the "
+                            "wall clock (ours: the wall-clock loop tracked at 0.0043 m with "
+                            "euler, 0.0030 m with trapezoidal, offline replay)",
+                            choices=("auto", "euler", "trapezoidal"))
     initial_velocity: str = _spec("measured", "-", "reduced KiDeePC: x_dyn at k = 0 in the "
                                   "kinematics (3d): measured (3b), or fitted: the prediction "
                                   "g at k = 0 (the data's least-squares estimate from the "
@@ -223,8 +231,11 @@ class SimSettings:
 
     sample_time: float = _spec(0.05, "s", "Euler step Ts of the plant", low=0.0, high=1.0,
                                low_open=True)
-    tau_v: float = _spec(0.3, "s", "linear-velocity lag", low=0.0, low_open=True)
-    tau_omega: float = _spec(0.2, "s", "angular-velocity lag", low=0.0, low_open=True)
+    tau_v: float = _spec(0.3, "s", "linear-velocity lag; writable while running (wall clock "
+                         "and sim clock alike: a payload changes the robot, the controller is "
+                         "not told)", low=0.0, low_open=True, writable=True)
+    tau_omega: float = _spec(0.2, "s", "angular-velocity lag; writable while running",
+                             low=0.0, low_open=True, writable=True)
     initial_pose: list[float] = _spec([0.0, 0.0, 0.0], "m, m, rad", "start (p_x, p_y, theta)",
                                length=3)
     u_min: list[float] = _spec([-1.0, -1.0], "-", "commands are clipped to [u_min, u_max]",
@@ -461,6 +472,15 @@ def hankel_shape(settings: ControllerSettings) -> tuple[int, int]:
     if settings.method == "deepc":
         return 2 * window + 5 * (window + 1) + 1, settings.data_length - window
     return 4 * window + 1, settings.data_length - window + 1
+
+
+def kinematics_rule(settings: ControllerSettings) -> str:
+    """The pose propagation ``kinematics`` stands for: ``euler`` or ``trapezoidal`` (auto:
+    euler on the lock-stepped sim clock, whose plant is the paper's Euler one, trapezoidal on
+    the wall clock, where the robot moves continuously)."""
+    if settings.kinematics != "auto":
+        return settings.kinematics
+    return "euler" if settings.clock_mode == "sim" else "trapezoidal"
 
 
 def reduced_rank(settings: ControllerSettings) -> int:

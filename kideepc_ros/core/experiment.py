@@ -8,6 +8,7 @@ on a lock-stepped clock: each tick's odometry is stamped with the tick's time.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -53,6 +54,8 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
     Returns:
         The run's trace: every tick's record, with the true plant state as ``truth``.
     """
+    if settings.kinematics == "auto":  # this plant is the paper's Euler-stepped one
+        settings = dataclasses.replace(settings, kinematics="euler")
     supervisor = Supervisor(settings, RecedingHorizonController(settings, reference))
     plant = SimulatedUGV(plant_settings)
     records: list[TickRecord] = []

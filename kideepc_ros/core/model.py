@@ -108,22 +108,38 @@ class UnicycleModel:
         return ca.vertcat(x_kin_next, x_dyn_next)
 
 
-def rollout_kinematics(x_kin0, x_dyn_seq, sample_time: float):
+def rollout_kinematics(x_kin0, x_dyn_seq, sample_time: float, rule: str = "euler"):
     """Propagate (3d) over a horizon: poses for k = 1..N from x_dyn for k = 0..N-1.
 
     Args:
         x_kin0: pose at k = 0, shape (3,).
         x_dyn_seq: velocities, a CasADi (2, N) matrix or numpy (N, 2) array.
         sample_time: Ts (s).
+        rule: ``euler``: the paper's (3d), ``x_kin[k+1] = f_kin(x_kin[k], x_dyn[k])``, exact
+            for its Euler-discretised plant. ``trapezoidal``: the mean of ``x_dyn[k]`` and
+            ``x_dyn[k+1]`` over the step, at the midpoint heading (the last step, which has
+            no ``x_dyn[N]``, holds ``x_dyn[N-1]``): second order for a robot that moves
+            continuously, where Euler is off by about Ts |dv| / 2 a step.
 
     Returns:
         Poses for k = 1..N: CasADi (3, N) or numpy (N, 3), matching the input.
     """
     symbolic = isinstance(x_dyn_seq, (ca.SX, ca.MX))
     horizon = x_dyn_seq.shape[1] if symbolic else x_dyn_seq.shape[0]
+
+    def velocities(k: int):
+        return x_dyn_seq[:, k] if symbolic else x_dyn_seq[k]
+
     poses = []
     pose = x_kin0
     for k in range(horizon):
-        pose = f_kin(pose, x_dyn_seq[:, k] if symbolic else x_dyn_seq[k], sample_time)
+        if rule == "euler":
+            pose = f_kin(pose, velocities(k), sample_time)
+        else:
+            mean = 0.5 * (velocities(k) + velocities(min(k + 1, horizon - 1)))
+            cos_t, sin_t = _trig(pose[2] + 0.5 * sample_time * mean[1])
+            pose = _stack([pose[0] + sample_time * mean[0] * cos_t,
+                           pose[1] + sample_time * mean[0] * sin_t,
+                           pose[2] + sample_time * mean[1]])
         poses.append(pose)
     return ca.horzcat(*poses) if symbolic else np.array(poses)

@@ -73,7 +73,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .config import ControllerSettings, reduced_rank
+from .config import ControllerSettings, kinematics_rule, reduced_rank
 from .data import ColumnWindow, HankelBasis, hankel
 from .model import (
     N_DYN,
@@ -219,7 +219,7 @@ def build_kideepc(settings: ControllerSettings) -> Problem:
     x_ini_pred, x_future = x_rows[:n_x_ini], x_rows[n_x_ini:]
     x_dyn0 = p_x_ini[-N_DYN:]
     x_dyn = ca.horzcat(x_dyn0, ca.reshape(x_future, N_DYN, horizon - 1))
-    poses = rollout_kinematics(p_pose, x_dyn, settings.sample_time)
+    poses = rollout_kinematics(p_pose, x_dyn, settings.sample_time, kinematics_rule(settings))
     u_seq = ca.reshape(u_future, N_INPUT, horizon)
     slack = x_ini_pred - p_x_ini
 
@@ -471,7 +471,7 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
     pose0 = p_nl[N_DYN:N_DYN + N_KIN]
     ref = ca.reshape(p_nl[N_DYN + N_KIN:], N_KIN, horizon)
     x_dyn = ca.horzcat(x_dyn0, ca.reshape(xf[N_DYN:], N_DYN, horizon - 1))
-    poses = rollout_kinematics(pose0, x_dyn, settings.sample_time)
+    poses = rollout_kinematics(pose0, x_dyn, settings.sample_time, kinematics_rule(settings))
     r_nl = ca.vec(ca.diag(sqrt_q) @ (poses - ref))
     nl = ca.Function("pose_residual", [xf, p_nl], [r_nl, ca.densify(ca.jacobian(r_nl, xf))])
 
@@ -509,7 +509,8 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
         x_dyn_plan = ca.horzcat(x_dyn_now,
                                 ca.reshape(g[x_future.tolist()], N_DYN, horizon - 1))
         pose0_sym = p_nl_sym[N_DYN:N_DYN + N_KIN]
-        poses_plan = rollout_kinematics(pose0_sym, x_dyn_plan, settings.sample_time)
+        poses_plan = rollout_kinematics(pose0_sym, x_dyn_plan, settings.sample_time,
+                                        kinematics_rule(settings))
         slack = g[x_ini.tolist()] - p_lin[u_future.size:]
         return (ca.reshape(g[u_future.tolist()], N_INPUT, horizon), x_dyn_plan,
                 ca.horzcat(pose0_sym, poses_plan), slack)

@@ -46,6 +46,8 @@ class TimingModel:
         work: the controller tick's work, from its start to the command's publication.
         latency: delivery time of a message (odometry or command).
         odom_rate: odometry messages per second (Hz).
+        odom_phase: time of the first odometry message after the first tick's (s): the two
+            timers run in no particular phase to each other.
         seed: seed of the random timings.
     """
 
@@ -55,6 +57,7 @@ class TimingModel:
     work: float = 0.0
     latency: float = 0.0
     odom_rate: float = 50.0
+    odom_phase: float = 0.0
     seed: int = 0
 
 
@@ -146,7 +149,7 @@ def run_wall_clock(settings: ControllerSettings, plant_settings: SimSettings, st
         heapq.heappush(events, (when, order, sequence, kind, payload))
 
     for _, started, _ in _schedule(1.0 / timing.odom_rate, duration, delays, 0.0):
-        push(started, 0, "odom")
+        push(started + timing.odom_phase, 0, "odom")
     published_at: dict[float, float] = {}
     for due, started, done in _schedule(period, duration, delays, timing.work):
         published_at[due] = done

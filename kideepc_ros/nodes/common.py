@@ -74,7 +74,7 @@ def parameter_descriptor(spec: dataclasses.Field) -> ParameterDescriptor:
     meta = spec.metadata
     kind = ros_type(spec)
     descriptor = ParameterDescriptor(
-        name=spec.name, type=_ROS_TYPES[kind], read_only=True,
+        name=spec.name, type=_ROS_TYPES[kind], read_only=not meta.get("writable", False),
         description=f"{meta['description']} [{meta['unit']}]",
         additional_constraints=constraints_text(spec))
     if meta["low"] is not None or meta["high"] is not None:
@@ -149,6 +149,28 @@ def _refuse_unknown_overrides(node: Node, declared: dict[str, Any]) -> None:
     if unknown:
         raise ConfigError(f"unknown parameter(s) {', '.join(unknown)} for node "
                           f"'{node.get_name()}'; known: {', '.join(sorted(declared))}")
+
+
+def accept_writable(node: Node, settings: Any, apply: Callable[[Any], None]) -> None:
+    """Let the ``writable`` parameters of ``settings`` be set while ``node`` runs: a new value
+    is validated like a start-up one (refused with the parameter's allowed range otherwise),
+    then ``apply(new_settings)`` is called with the settings it makes."""
+    writable = {spec.name for spec in field_specs(type(settings))
+                if spec.metadata.get("writable")}
+
+    def on_set(parameters: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters if p.name in writable}
+        if not changes:
+            return SetParametersResult(successful=True)
+        values = {**dataclasses.asdict(node.settings), **changes}
+        try:
+            new = from_mapping(type(settings), values, source=f"node {node.get_name()}")
+        except ConfigError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        apply(new)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
 
 
 def keep_use_sim_time(node: Node) -> None:

@@ -85,6 +85,11 @@ class RealTimePlant:
     def _now_ns(self) -> int:
         return self.node.get_clock().now().nanoseconds
 
+    def sync(self) -> None:
+        """Integrate up to now (e.g. before the plant's lags change)."""
+        if self._timer is not None:
+            self._advance_to(self._now_ns())
+
     def _advance_to(self, now_ns: int) -> None:
         """Integrate from the plant's time to ``now_ns`` with the commands held meanwhile."""
         if self._plant_ns is None or now_ns <= self._plant_ns:

@@ -22,7 +22,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from ..core.config import SimSettings
 from ..core.plant import HeldCommand, SimulatedUGV
 from . import messages, realtime
-from .common import autostart, declare_settings, keep_use_sim_time, run_node
+from .common import accept_writable, autostart, declare_settings, keep_use_sim_time, run_node
 from .sim_steppers import LockstepPlant, RealTimePlant, plant_stepper
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
@@ -37,6 +37,7 @@ class UgvSimNode(LifecycleNode):
         super().__init__(self.NAME)
         self.settings: SimSettings = declare_settings(self, SimSettings, "ugv_sim.yaml")
         keep_use_sim_time(self)
+        accept_writable(self, self.settings, self._change_settings)
         self.stepper: RealTimePlant | LockstepPlant | None = None
         if self.settings.autostart:
             autostart(self)
@@ -90,6 +91,16 @@ class UgvSimNode(LifecycleNode):
         self.destroy_publisher(self.odom_pub)
         self.destroy_subscription(self.cmd_sub)
         self.stepper = None
+
+    def _change_settings(self, settings: SimSettings) -> None:
+        """A writable parameter changed (tau_v, tau_omega): the plant's lags from now on."""
+        self.settings = settings
+        if getattr(self, "plant", None) is not None:
+            if self.stepper is not None and hasattr(self.stepper, "sync"):
+                self.stepper.sync()  # the time before the change ran with the old lags
+            self.plant.set_lags(settings.tau_v, settings.tau_omega)
+        self.get_logger().info(f"plant lags now tau_v={settings.tau_v} s, "
+                               f"tau_omega={settings.tau_omega} s")
 
     def _on_cmd(self, msg, info: dict) -> None:
         published = (info.get("source_timestamp") if self.settings.command_timing == "published"
