@@ -488,12 +488,17 @@ class Supervisor:
         times: a command acts from when it was published until the next one (before the
         first one remembered: zero)."""
         total = np.zeros(N_INPUT)
-        in_force, since = np.zeros(N_INPUT), start
+        in_force, since, pieces = np.zeros(N_INPUT), start, 0
         for published, command in self._commands:
+            if published >= end:
+                break
             if published > since:
-                total += in_force * (min(published, end) - since)
-                since = min(published, end)
+                total += in_force * (published - since)
+                pieces += 1
+                since = published
             in_force = command
+        if not pieces:
+            return in_force.copy()  # one command over the whole period (no rounding)
         total += in_force * (end - since)
         return total / (end - start)
 
