@@ -96,6 +96,17 @@ def test_experiment_plant_change_reports_the_recovery(tmp_path):
     assert change["recovered_after_s"] >= change["window_s"]
 
 
+def test_experiment_replays_the_wall_clock_loop(tmp_path):
+    out = tmp_path / "wall"
+    assert main(["experiment", "--method", "kideepc", "--steps", "300", "--timing", "loaded",
+                 "--out", str(out), "--no-progress"]) == 0
+    metrics = json.loads((out / "kideepc" / "metrics.json").read_text())
+    assert metrics["steps"] == 300 and metrics["solver_failures"] == 0
+    assert metrics["mean_error_m"] < 0.006
+    assert metrics["excitation"]["rank"] == metrics["excitation"]["required"]
+    assert max(metrics["jitter_ms"].values()) > 30.0  # the ticks were late
+
+
 def test_sweep_writes_a_table_and_a_plot(tmp_path):
     out = tmp_path / "sweep"
     assert main(["sweep", "--methods", "nmpc", "--noise", "0:0,0.01:0.01", "--seeds", "2",

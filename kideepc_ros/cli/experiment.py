@@ -8,6 +8,7 @@ Runs the closed loop for each method, writes ``DIR/<method>/metrics.json``, the 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ from ..core.experiment import PlantChange, run_closed_loop
 from ..core.metrics import recovery, summarize
 from ..core.reference import TimedPath, reference_from_path
 from ..core.trace import Trace
+from ..core.wall_clock import LOADED, TimingModel, run_wall_clock
 from ..report import comparison, plots
 from ..report.environment import machine_info
 from .common import (
@@ -75,8 +77,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="at tracking time T (s) the plant's lags become TAU_V, TAU_OMEGA "
                         "(s), unknown to the controller (e.g. 60:0.6:0.4, a payload); "
                         "metrics.json then reports the recovery")
+    parser.add_argument("--timing", choices=tuple(TIMINGS),
+                        help="replay the wall-clock loop instead (core.wall_clock): the robot "
+                        "moves in real time, odometry at 50 Hz in its own phase, the commands "
+                        "act when published; idle: no delays; loaded: this 2-core machine "
+                        "with two CPU-bound processes (ticks up to 80 ms late ~once a "
+                        "second, skipped ticks, late odometry), seeded by --seed "
+                        "(default: the lock-stepped loop of the paper)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
+
+
+TIMINGS = {"idle": TimingModel(), "loaded": LOADED}
+"""The timing models of ``--timing``."""
 
 
 def _config_method(path: Path | None) -> str | None:
@@ -186,10 +199,17 @@ def run(args: argparse.Namespace) -> int:
     traces: dict[str, Trace] = {}
     environment = machine_info()
     for method in methods:
-        with tqdm(total=args.steps, desc=method, unit="step", disable=no_progress(args),
-                  leave=False) as bar:
-            trace = run_closed_loop(settings[method], plant, args.steps, reference, bar.update,
-                                    args.plant_change)
+        if args.timing:
+            if args.plant_change is not None:
+                raise ConfigError("--plant-change works with the lock-stepped loop only "
+                                  "(no --timing)")
+            timing = dataclasses.replace(TIMINGS[args.timing], seed=args.seed or 0)
+            trace = run_wall_clock(settings[method], plant, args.steps, timing, reference)
+        else:
+            with tqdm(total=args.steps, desc=method, unit="step", disable=no_progress(args),
+                      leave=False) as bar:
+                trace = run_closed_loop(settings[method], plant, args.steps, reference,
+                                        bar.update, args.plant_change)
         metrics = summarize(trace)
         metrics["environment"] = environment
         if args.plant_change is not None:

@@ -78,11 +78,19 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
                                                              / settings.sample_time):
                 plant.set_lags(plant_change.tau_v, plant_change.tau_omega)
         plant.step(output.command)
+    return run_trace(supervisor, records, truth, collection)
+
+
+def run_trace(supervisor: Supervisor, records: list[TickRecord], truth: list[np.ndarray],
+              collection: list[np.ndarray]) -> Trace:
+    """The trace of an offline run: its records, the true states ``truth`` (5,) at each tick,
+    and the excitation of the collection inputs ``collection`` (2,) and of the final data
+    window."""
     core = supervisor.core
     excitation = (excitation_report(np.array(collection), core.pe_order)
                   if len(collection) > core.pe_order else {})
     rank, required = core.pe_rank()
     window = {"order": core.pe_order, "rank": rank, "required": required,
               "persistently_exciting": rank >= required, "rest_skips": core.rest_skips}
-    return Trace(records, np.array(truth).reshape(-1, 5), settings.method, core.build_time,
-                 excitation, window_excitation=window)
+    return Trace(records, np.array(truth).reshape(-1, 5), supervisor.settings.method,
+                 core.build_time, excitation, window_excitation=window)

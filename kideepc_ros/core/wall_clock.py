@@ -28,6 +28,7 @@ import numpy as np
 
 from .config import ControllerSettings, SimSettings
 from .controller import RecedingHorizonController
+from .experiment import run_trace
 from .plant import HeldCommand, SimulatedUGV
 from .reference import TimedPath
 from .supervisor import OdomSample, Supervisor
@@ -157,6 +158,7 @@ def run_wall_clock(settings: ControllerSettings, plant_settings: SimSettings, st
         push(started, 2, "tick", due)
 
     records: list[TickRecord] = []
+    collection: list[np.ndarray] = []
     truth_at: dict[float, np.ndarray] = {}
     truth: list[np.ndarray] = []
     plant_time = 0.0
@@ -189,11 +191,12 @@ def run_wall_clock(settings: ControllerSettings, plant_settings: SimSettings, st
             supervisor.finish(output, published - when)
             records.append(output.record)
             truth.append(truth_at.pop(due))
+            if output.record.phase == Phase.COLLECTING:
+                collection.append(output.command.copy())
             push(delays.released(published + timing.latency), 0, "cmd", output.command.copy())
             if output.record.phase != Phase.COLLECTING and output.record.tracking_step >= 0:
                 tracked += 1
-    return Trace(records, np.array(truth).reshape(-1, 5), settings.method,
-                 supervisor.core.build_time)
+    return run_trace(supervisor, records, truth, collection)
 
 
 def _wall(settings: ControllerSettings) -> ControllerSettings:
