@@ -11,6 +11,8 @@ deterministically without ROS in test_core_wall_clock.py.
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import pytest
 from geometry_msgs.msg import Twist
@@ -49,3 +51,14 @@ def test_wall_clock_closed_loop_tracks(ros: RosSession) -> None:  # noqa: F811
         assert math.isfinite(msg.linear.x) and math.isfinite(msg.angular.z)
         assert abs(msg.linear.x) <= 1.0 and abs(msg.angular.z) <= 1.0
     assert commands[-1].linear.x == commands[-1].angular.z == 0.0  # zero on shutdown
+
+
+def test_watch_checks_a_running_controller_from_its_odometry(ros: RosSession) -> None:  # noqa: F811
+    ros.start("controller")
+    ros.start("ugv_sim")
+    watch = subprocess.run([sys.executable, "-m", "kideepc_ros.cli", "watch", "--duration", "5"],
+                           env=ros.env, capture_output=True, text=True, timeout=180)
+    assert watch.returncode == 0, watch.stdout + watch.stderr + ros.logs()
+    mean = float(watch.stdout.split("error on the odometry   mean ")[1].split(" m")[0])
+    assert mean < MEAN_ERROR_BOUND, watch.stdout
+    assert "solver failures 0" in watch.stdout

@@ -24,6 +24,8 @@ SUBCOMMANDS = {
     "recover": "write a complete bag from a truncated one (recorder killed)",
     "sweep": "methods x odometry-noise levels x seeds offline, in parallel: table and plot",
     "faults": "fault scenarios against the controller node: one pass/fail row each",
+    "watch": "check a running controller's tracking from its odometry, as an independent "
+             "subscriber",
 }
 """Subcommand -> one-line help (shown without importing the subcommand)."""
 
