@@ -11,6 +11,7 @@ Logs go to ``DIR/logs``, the bag to ``DIR/bag``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 import math
 import signal
@@ -382,7 +383,10 @@ def _judge(report: dict[str, Any], settings: ControllerSettings,
     steps = report["tracking_ticks"]
     if steps:
         plant = load_sim_settings(_sim_config(args))
-        baseline = summarize(run_closed_loop(settings, plant, steps))["mean_error_m"]
+        offline = run_closed_loop(settings, plant, steps)
+        # On the odometry, as the ROS run's error is: with odometry noise the true-position
+        # error offline is the smaller figure, and the ratio would blame the noise.
+        baseline = summarize(dataclasses.replace(offline, truth=None))["mean_error_m"]
     report["baseline_mean_error_m"] = baseline
     report["verdict"], report["verdict_reasons"] = verdict(report["metrics"], baseline)
 
