@@ -38,3 +38,16 @@ def test_the_timing_model_is_deterministic():
             for _ in range(2)]
     first, second = ([(r.stamp, r.x, r.u_v) for r in run.records] for run in runs)
     assert first == second
+
+
+def test_after_a_stall_longer_than_odom_timeout_the_reference_meets_the_robot():
+    # The computer stalls for 0.4 s: the odometry is stale when the ticks resume (stop,
+    # resync), but the base kept its last command meanwhile, so the robot went on while the
+    # reference stood. Braking back to the waiting reference gave a 0.15-0.3 m spike.
+    timing = TimingModel(wake_mean=0.0003, work=0.0015, latency=0.0005, stalls=((20.0, 0.4),))
+    trace = run_wall_clock(ControllerSettings(), SimSettings(), STEPS, timing)
+    phases = [record.phase for record in trace.records]
+    assert "stopped" in phases and "resync" in phases  # the stall was a gap
+    metrics = summarize(trace, STEPS)
+    assert metrics["max_error_m"] < 0.03, metrics["max_error_m"]
+    assert metrics["mean_error_m"] < 0.005

@@ -27,6 +27,8 @@ from .solvers import BufferedFunction, SolveResult, build_solver
 from .trace import Phase
 
 COLLECTING, TRACKING, RESYNC = Phase.COLLECTING, Phase.TRACKING, Phase.RESYNC
+REALIGN_STEPS = 40
+"""Samples (2 s) either way that the reference may move to meet the robot after a gap."""
 
 
 @dataclass
@@ -251,8 +253,11 @@ class RecedingHorizonController:
                                 tracking_step=self.tracking_step,
                                 reference_pose=self._reference_at(0))
         else:
+            resumed = self.phase == RESYNC
             self.phase = TRACKING
             self.tracking_step += 1
+            if resumed:
+                self._realign_reference(state)
             result = self._track(state)
         result.u = np.clip(np.where(np.isfinite(result.u), result.u, 0.0),
                            self.settings.u_min, self.settings.u_max)
@@ -287,6 +292,22 @@ class RecedingHorizonController:
         self.reference = (self._base_reference.anchored(state[:N_KIN]) if self._anchor
                           else self._base_reference)
         self._reference_start = 0
+
+    def _realign_reference(self, state: np.ndarray) -> None:
+        """Tracking resumes after a gap: go on from the reference pose nearest the robot,
+        at most :data:`REALIGN_STEPS` samples from where the reference stands.
+
+        The reference stood still through the gap and the resync. Usually the robot did
+        too (zero command), but when the computer itself stalled the base kept its last
+        command until its time-out. The robot then resumes ahead of a reference that
+        waited, and braking back to it cost a 0.3 m error spike (seen on the wall clock
+        after a 0.4 s stall)."""
+        here = self.tracking_step - self._reference_start
+        steps = here + np.arange(-REALIGN_STEPS, REALIGN_STEPS + 1)
+        steps = steps[steps >= 0]
+        poses = self.reference.poses(steps * self.settings.sample_time)
+        nearest = int(steps[np.argmin(np.hypot(*(poses[:, :2] - state[:2]).T))])
+        self._reference_start -= nearest - here
 
     def _reference_at(self, offset: int | np.ndarray) -> np.ndarray:
         if offset is self._offsets:  # k = 0..N: consecutive samples, from the block cache

@@ -49,6 +49,7 @@ class TimingModel:
         odom_rate: odometry messages per second (Hz).
         odom_phase: time of the first odometry message after the first tick's (s): the two
             timers run in no particular phase to each other.
+        stalls: further stalls (start, length) (s), e.g. one longer than ``odom_timeout``.
         seed: seed of the random timings.
     """
 
@@ -59,6 +60,7 @@ class TimingModel:
     latency: float = 0.0
     odom_rate: float = 50.0
     odom_phase: float = 0.0
+    stalls: tuple[tuple[float, float], ...] = ()
     seed: int = 0
 
 
@@ -82,7 +84,8 @@ class _Delays:
             if t > duration:
                 break
             stalls.append((t, t + rng.uniform(0.0, timing.stall_max)))
-        self._stalls = stalls
+        stalls += [(start, start + length) for start, length in timing.stalls]
+        self._stalls = sorted(stalls)
 
     def released(self, t: float) -> float:
         """When something due at ``t`` can run: the end of the stall ``t`` falls in, if any."""
