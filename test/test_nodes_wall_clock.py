@@ -25,8 +25,10 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 SETTINGS = load_controller_settings()
 TRACKING_TICKS = 400
 """20 s of tracking after the 7.5 s collection."""
-MEAN_ERROR_BOUND = 0.012
-"""m: about 4x the lock-stepped figure; the wall-clock loop measured 0.004-0.005 m."""
+MEAN_ERROR_BOUND = 0.02
+"""m: about 6x the lock-stepped figure. The wall-clock loop measured 0.003-0.005 m, but this
+VM's host freezes it for 0.1-0.4 s now and then (a 0.4 s freeze is a stop and a resync), and
+in a bad minute more often; the tight bounds are in test_core_wall_clock.py, replayed."""
 
 
 def test_wall_clock_closed_loop_tracks(ros: RosSession) -> None:  # noqa: F811
