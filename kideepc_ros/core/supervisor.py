@@ -16,13 +16,16 @@ Safety rules (each tick):
   is rebuilt from fresh samples (``resync``) before the next solve.
 - Lock-stepped clock (``clock_mode: sim``): a tick at time t must use the odometry stamped t
   (within Ts/2); another stamp counts a stamp mismatch (WARN) and is used as it is.
-- Wall clock: the state is the newest odometry carried forward to the tick time with the
-  unicycle model (pose) and held velocities, so the data pairs ``(u_k, x_k)`` are on the
-  controller's own tick grid whatever the odometry's rate and phase; the age is recorded. A
-  tick with no odometry newer than the previous tick's counts a stamp mismatch (WARN). A
-  tick that started more than ``grid_tolerance`` late, or whose odometry had to be carried
-  further than that, or a mismatch, is used for control but its pair is kept out of the data
-  window (counted as ``off_grid``): the window records a break, and no Hankel column spans it.
+- Wall clock: the data pairs ``(u_k, x_k)`` are on the controller's own schedule k Ts,
+  whatever the odometry's rate and phase and whenever the tick started: ``x_k`` is the state
+  at the scheduled time (for control: interpolated, or the newest sample carried forward;
+  for the data window, once the odometry after it has arrived: :func:`fitted`), ``u_k`` the
+  mean command the robot had over the period, from the publication times
+  (:meth:`Supervisor.commanded`). Ticks the timer skipped are filled in alike. A tick with no
+  odometry newer than the previous tick's counts a stamp mismatch (WARN). A pair whose time
+  no two odometry samples at most ``odom_gap_tolerance`` apart bracket is used for control
+  but kept out of the data window (counted as ``off_grid``): the window records a break, and
+  no Hankel column spans it.
 - A failed solve: WARN (shifted previous plan), ERROR once the zero command takes over.
 - Tick work longer than Ts: a deadline miss (WARN), counted, never queued.
 """
