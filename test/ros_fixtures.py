@@ -149,12 +149,7 @@ class RosSession:
 
     def close(self) -> None:
         """End every child (process groups), the probe and the context; clean shared memory."""
-        for process in self.children.values():
-            processes.stop(process)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        processes.clean_shared_memory()
+        processes.end_probe_session(self.children, self.executor, self.node, self.context)
 
 
 @contextmanager

@@ -134,6 +134,9 @@ def test_killed_controller_sim_clock_command_timeout_in_sim_time(ros: RosSession
                           and len(odoms) >= 10, 60.0, both)  # the probe sees the odometry
     ros.children["controller"].send_signal(signal.SIGKILL)
     ros.children["controller"].wait(10)
+    # The diagnostics the controller sent before it died may still be on their way (the sim
+    # clock runs many times faster than real time): take them in before reading the last.
+    ros.spin_for(1.0)
     last_tick = records[-1][1].stamp
     horizon = last_tick + sim.cmd_timeout + 1.0
 

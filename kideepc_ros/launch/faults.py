@@ -309,12 +309,7 @@ class Rig:
                            list(self.ticks), list(self.commands))
 
     def close(self) -> None:
-        for process in self.children.values():
-            processes.stop(process)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        processes.clean_shared_memory()
+        processes.end_probe_session(self.children, self.executor, self.node, self.context)
         self.lease.release()
 
 

@@ -91,6 +91,21 @@ BUSY_LOOP = ("import signal, sys\n"
 """A CPU-bound child (``kideepc demo --load N``): one core's worth of other work."""
 
 
+def end_probe_session(children: dict[str, subprocess.Popen], executor, node,
+                      context) -> None:
+    """End a probe's session (the fault rig's, the tests'): every child (process groups),
+    then the probe node, its executor and its rclpy context, and the shared memory a killed
+    node may have left."""
+    import rclpy  # the ROS-free commands that use this module never get here
+
+    for process in children.values():
+        stop(process)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+    clean_shared_memory()
+
+
 def start_load(count: int) -> list[subprocess.Popen]:
     """Start ``count`` CPU-bound processes (end them with :func:`stop`)."""
     return [start([sys.executable, "-c", BUSY_LOOP], dict(os.environ)) for _ in range(count)]
