@@ -190,8 +190,14 @@ def _bound_rows(low: list[float], high: list[float], count: int) -> tuple[np.nda
     return np.tile(low, count), np.tile(high, count)
 
 
-def _stack_bounds(*pairs: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    return (np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
+def _hankel_bounds(settings: ControllerSettings) -> tuple[np.ndarray, np.ndarray]:
+    """(lbg, ubg) of the Hankel methods' constraints, in their row order: the initial-window
+    inputs and the affine 1 pinned (3e), (3f) (T_ini m + 1 rows), then the bounds (3g) on
+    u_0..u_{N-1} and on x_dyn,1..x_dyn,N-1."""
+    pinned = np.zeros(N_INPUT * settings.t_ini + 1)
+    u_low, u_high = _bound_rows(settings.u_min, settings.u_max, settings.horizon)
+    x_low, x_high = _bound_rows(settings.x_dyn_min, settings.x_dyn_max, settings.horizon - 1)
+    return (np.concatenate([pinned, u_low, x_low]), np.concatenate([pinned, u_high, x_high]))
 
 
 def build_kideepc(settings: ControllerSettings) -> Problem:
@@ -230,11 +236,7 @@ def build_kideepc(settings: ControllerSettings) -> Problem:
         np.sqrt(settings.lambda_sigma) * slack,
     )
     constraints = ca.vertcat(u_ini_pred - p_u_ini, ca.sum1(alpha) - 1.0, u_future, x_future)
-    lbg, ubg = _stack_bounds(
-        (np.zeros(N_INPUT * n_ini + 1), np.zeros(N_INPUT * n_ini + 1)),
-        _bound_rows(settings.u_min, settings.u_max, horizon),
-        _bound_rows(settings.x_dyn_min, settings.x_dyn_max, horizon - 1),
-    )
+    lbg, ubg = _hankel_bounds(settings)
     plan = ca.Function("plan", [alpha, p],
                        [u_seq, x_dyn, ca.horzcat(p_pose, poses), ca.norm_2(slack)],
                        ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
@@ -293,11 +295,7 @@ def build_deepc(settings: ControllerSettings) -> Problem:
     )
     constraints = ca.vertcat(u_ini_pred - p_u_ini, ca.sum1(alpha) - 1.0, u_future,
                              ca.vec(x_dyn_future[:, : horizon - 1]))
-    lbg, ubg = _stack_bounds(
-        (np.zeros(N_INPUT * n_ini + 1), np.zeros(N_INPUT * n_ini + 1)),
-        _bound_rows(settings.u_min, settings.u_max, horizon),
-        _bound_rows(settings.x_dyn_min, settings.x_dyn_max, horizon - 1),
-    )
+    lbg, ubg = _hankel_bounds(settings)
     pose0 = p_y_ini[-N_STATE:-N_DYN]
     x_dyn0 = p_y_ini[-N_DYN:]
     plan = ca.Function("plan", [alpha, p],
@@ -479,11 +477,7 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
     lin_weights = np.concatenate([np.tile(sqrt_r, horizon),
                                   np.full(x_ini.size, np.sqrt(settings.lambda_sigma))])
     con_rows = np.concatenate([u_ini, one, u_future, x_future])
-    lbg, ubg = _stack_bounds(
-        (np.zeros(u_ini.size + 1), np.zeros(u_ini.size + 1)),
-        _bound_rows(settings.u_min, settings.u_max, horizon),
-        _bound_rows(settings.x_dyn_min, settings.x_dyn_max, horizon - 1),
-    )
+    lbg, ubg = _hankel_bounds(settings)
     zeros_lin, zeros_con = np.zeros(u_future.size), np.zeros(u_future.size + x_future.size)
 
     def fill(data: StepData):
@@ -538,11 +532,7 @@ def build_deepc_reduced(settings: ControllerSettings) -> Problem:
     lin_weights = np.concatenate([np.tile(sqrt_q, horizon), np.tile(sqrt_r, horizon),
                                   np.full(y_ini.size, np.sqrt(settings.lambda_sigma))])
     con_rows = np.concatenate([u_ini, one, u_future, dyn_rows])
-    lbg, ubg = _stack_bounds(
-        (np.zeros(u_ini.size + 1), np.zeros(u_ini.size + 1)),
-        _bound_rows(settings.u_min, settings.u_max, horizon),
-        _bound_rows(settings.x_dyn_min, settings.x_dyn_max, horizon - 1),
-    )
+    lbg, ubg = _hankel_bounds(settings)
     zeros_u, zeros_con = np.zeros(u_future.size), np.zeros(u_future.size + dyn_rows.size)
 
     def fill(data: StepData):

@@ -400,6 +400,11 @@ def _saturated_runs(commands: list[Command], index: int) -> int:
     return longest
 
 
+def _longest_saturated_run(commands: list[Command]) -> int:
+    """Longest run of consecutive commands with either input saturated alone."""
+    return max(_saturated_runs(commands, 0), _saturated_runs(commands, 1))
+
+
 def _saturated_counts(obs: Observation) -> tuple[list[Command], list[Command]]:
     """Saturated commands after the fault, and in as long a span before it."""
     span = obs.end - obs.fault
@@ -540,7 +545,7 @@ def check_pose_jump(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     after = _between(obs, obs.fault, obs.end)
     ignored = _has(messages_between(obs, obs.fault), "odometry ignored")
     stopped = sum(t.record.phase == "stopped" for t in obs.ticks if t.received >= obs.fault)
-    runs = max(_saturated_runs(after, 0), _saturated_runs(after, 1))
+    runs = _longest_saturated_run(after)
     saturated, baseline = _saturated_counts(obs)
     # Tracking may saturate by itself: only saturation beyond the second before counts.
     passed = bool(ignored) and len(saturated) <= len(baseline) and stopped == 0
@@ -562,7 +567,7 @@ def run_zero_quaternion(log_dir: Path) -> Observation:
 def check_zero_quaternion(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     invalid = _has(messages_between(obs, obs.fault), "odometry is invalid")
     after = _between(obs, obs.fault)
-    runs = max(_saturated_runs(after, 0), _saturated_runs(after, 1))
+    runs = _longest_saturated_run(after)
     passed = bool(invalid) and m["zero_s"] <= ZERO_WITHIN and runs == 0
     return passed, (f"zero after {m['zero_s']:.3f} s, {_quote(invalid)}; {runs} saturated "
                     f"commands in a row; tracking resumed; {_saturation(obs)}")
