@@ -70,6 +70,13 @@ class StepResult:
     tracking_step: int = -1
 
 
+def _heading_near(state: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """A copy of ``state`` (5,) with its heading on the unwrapped branch of ``reference``'s."""
+    state = np.array(state, dtype=float)
+    state[2] = reference[2] + _wrap(state[2] - reference[2])
+    return state
+
+
 def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -164,10 +171,8 @@ class RecedingHorizonController:
         window only when the pending pair does. :meth:`advance_reference` still moves the
         reference on."""
         for u, x in pairs:
-            x = np.array(x, dtype=float)
             before = self._filled[-1][1] if self._filled else self._pending[1]
-            x[2] = before[2] + _wrap(x[2] - before[2])
-            self._filled.append((np.asarray(u, dtype=float), x))
+            self._filled.append((np.asarray(u, dtype=float), _heading_near(x, before)))
 
     def revise_pending(self, state: np.ndarray | None, trusted: bool,
                        applied: np.ndarray | None = None) -> None:
@@ -182,11 +187,8 @@ class RecedingHorizonController:
         if self._pending is None:
             return
         u, old, _ = self._pending
-        if state is not None:
-            state = np.array(state, dtype=float)
-            state[2] = old[2] + _wrap(state[2] - old[2])  # on the unwrapped heading
         self._pending = (u if applied is None else np.asarray(applied, dtype=float),
-                         old if state is None else state, trusted)
+                         old if state is None else _heading_near(state, old), trusted)
 
     def mark_gap(self) -> None:
         """Measurements were missing or invalid: forget the pending pair and rebuild the
@@ -334,9 +336,11 @@ class RecedingHorizonController:
         return cache[2][offset:offset + count].copy()
 
     def _last_pose(self) -> np.ndarray:
-        pending = (self._filled[-1][1] if self._filled else self._pending[1]
-                   if self._pending is not None else self.recent.states[-1])
-        return pending[:N_KIN]
+        if self._filled:
+            return self._filled[-1][1][:N_KIN]
+        if self._pending is not None:
+            return self._pending[1][:N_KIN]
+        return self.recent.states[-1][:N_KIN]
 
     def _track(self, state: np.ndarray) -> StepResult:
         settings = self.settings

@@ -151,7 +151,7 @@ def fitted(history: Sequence[OdomSample], when: float, widest: float, since: flo
     if t[-1] > switch - when:
         columns.append(np.maximum(0.0, t - (switch - when)))
     design = np.column_stack(columns)
-    if len(near) <= design.shape[1] - 1 or np.linalg.matrix_rank(design) < design.shape[1]:
+    if np.linalg.matrix_rank(design) < design.shape[1]:
         return pose
     velocities = np.array([sample.state[3:] for sample in near])
     coefficients = np.linalg.lstsq(design, velocities, rcond=None)[0]
@@ -383,7 +383,6 @@ class Supervisor:
                     self._in_gap = True
             self._used_stamp = None
             self._previous_tick = None
-            self._commands.append((now - jitter, np.zeros(N_INPUT)))
             output.notes.append((Health.WARN, f"stopped: {problem}"))
         else:
             odom = self._odom
@@ -399,11 +398,11 @@ class Supervisor:
                 state = self.core.unwrap(self._state_at(scheduled, odom))
                 result = self.core.step(state, trusted=False)  # decided at the next tick
                 self._previous_tick = scheduled
-            self._commands.append((now - jitter, result.u.copy()))
             output.result = result
             output.command = result.u
             _fill(record, state, result)
             output.notes += self._assess(result)
+        self._commands.append((now - jitter, output.command.copy()))
         if mismatch:
             expected = "the tick time" if self.lockstep else "newer than the previous tick's"
             output.notes.append((Health.WARN, f"odometry stamp {record.odom_stamp:.3f} s is "

@@ -135,7 +135,7 @@ def run_wall_clock(settings: ControllerSettings, plant_settings: SimSettings, st
         Every tick's record, with the true plant state at each tick's scheduled time as
         ``truth`` (the reference of a tracking step is for that time).
     """
-    settings = _wall(settings)
+    settings = dataclasses.replace(settings, clock_mode="wall")
     period = settings.sample_time
     duration = (settings.data_length + 2 * settings.t_ini + steps + 40) * period
     delays = _Delays(timing, duration)
@@ -200,7 +200,3 @@ def run_wall_clock(settings: ControllerSettings, plant_settings: SimSettings, st
             if output.record.phase != Phase.COLLECTING and output.record.tracking_step >= 0:
                 tracked += 1
     return run_trace(supervisor, records, truth, collection)
-
-
-def _wall(settings: ControllerSettings) -> ControllerSettings:
-    return dataclasses.replace(settings, clock_mode="wall")

@@ -171,6 +171,9 @@ class LockstepPlant:
             self.node.destroy_timer(self._timer)
             self._timer = None
 
+    def sync(self) -> None:
+        """Nothing to integrate: the plant moves in whole Euler steps only."""
+
     def _sim_time(self) -> float:
         return self.k * self._step_ns * 1e-9
 

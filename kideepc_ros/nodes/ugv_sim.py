@@ -95,9 +95,8 @@ class UgvSimNode(LifecycleNode):
     def _change_settings(self, settings: SimSettings) -> None:
         """A writable parameter changed (tau_v, tau_omega): the plant's lags from now on."""
         self.settings = settings
-        if getattr(self, "plant", None) is not None:
-            if self.stepper is not None and hasattr(self.stepper, "sync"):
-                self.stepper.sync()  # the time before the change ran with the old lags
+        if self.stepper is not None:  # configured
+            self.stepper.sync()  # the time before the change ran with the old lags
             self.plant.set_lags(settings.tau_v, settings.tau_omega)
         self.get_logger().info(f"plant lags now tau_v={settings.tau_v} s, "
                                f"tau_omega={settings.tau_omega} s")
