@@ -84,6 +84,8 @@ controller:
     gn_extra_iterations: 2
     # change of the first input (against the previous plan) that calls for another QP (ours). [double] unit: -; > 0.0
     gn_step_tolerance: 0.1
+    # Hessian of the rti QPs in the reduced form: exact (the kinematic residual's curvature added to J'J where the QP stays convex; no chattering far from the reference) or gauss_newton (J'J only); the full form and NMPC use gauss_newton (ours). [string] unit: -; one of exact|gauss_newton
+    rti_hessian: exact
     # Gauss-Newton QPs at the first tracking step (no previous plan to linearise about). [integer] unit: -; >= 1, <= 100
     warmup_iterations: 10
     # failed solves in a row served from the shifted previous plan before commanding zero. [integer] unit: -; >= 0, <= 1000

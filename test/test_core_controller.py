@@ -189,24 +189,50 @@ def test_standstill_does_not_flood_the_data_window(tolerance, keeps_excitation):
     assert (controller.rest_skips > 0) is keeps_excitation
 
 
-def test_line_search_keeps_a_large_start_offset_from_chattering():
-    # Issue 9: the reference starts 3 m behind the robot, turned by 180 degrees. One
-    # undamped Gauss-Newton step a tick made the input flip between its bounds.
+def _offset_run_du(settings, line_search: bool = True) -> float:
+    """Mean |du| of 200 tracking steps with the reference 3 m behind the robot, turned by
+    180 degrees."""
     from kideepc_ros.core.reference import figure_eight
 
-    settings = load_controller_settings()
     pose = run_closed_loop(settings, load_sim_settings(), 1).tracking().state[0, :3]
     start = pose + np.array([-3.0 * np.cos(pose[2]), -3.0 * np.sin(pose[2]), np.pi])
+    controller = RecedingHorizonController(settings, figure_eight().anchored(start))
+    controller.solver.line_search = line_search
+    plant = SimulatedUGV(load_sim_settings())
+    inputs = []
+    for _ in range(settings.data_length + 200):
+        result = controller.step(plant.measure())
+        plant.step(result.u)
+        if result.phase == TRACKING:
+            inputs.append(result.u)
+    inputs = np.array(inputs)
+    assert np.all(np.abs(inputs) <= 1.0)
+    return float(np.mean(np.abs(np.diff(inputs, axis=0))))
+
+
+def test_large_start_offset_does_not_chatter():
+    # Issue 9: one undamped Gauss-Newton step a tick made the input flip between its bounds.
+    # The line search stops that; the exact Hessian (the default) needs no damping here.
+    gauss_newton = load_controller_settings(overrides={"rti_hessian": "gauss_newton"})
+    undamped = _offset_run_du(gauss_newton, line_search=False)
+    damped = _offset_run_du(gauss_newton)
+    exact = _offset_run_du(load_controller_settings())
+    assert damped < 0.5 * undamped, (damped, undamped)  # measured 0.024 against 0.071
+    # Measured 0.0189, as IPOPT's 0.0189 on the same case.
+    assert exact < 0.9 * damped and exact < 0.25 * undamped, (exact, damped, undamped)
+
+
+def test_unfollowable_circle_does_not_chatter():
+    # Issue 9: a 1.5 m/s circle (the robot's v <= 1): the robot stays about 1 m off the
+    # reference, where the Gauss-Newton Hessian, which drops the residual's curvature, makes
+    # u_omega jump tick after tick. Measured over 600 steps: mean |du| 0.0050 Gauss-Newton,
+    # 0.0019 exact, 0.0023 IPOPT.
+    circle = {"reference": "circle", "reference_size": [2.0, 1.0],
+              "reference_period": 8.3776}
     du = {}
-    for line_search in (True, False):
-        controller = RecedingHorizonController(settings, figure_eight().anchored(start))
-        controller.solver.line_search = line_search
-        plant = SimulatedUGV(load_sim_settings())
-        inputs = []
-        for _ in range(settings.data_length + 200):
-            result = controller.step(plant.measure())
-            plant.step(result.u)
-            if result.phase == TRACKING:
-                inputs.append(result.u)
-        du[line_search] = float(np.mean(np.abs(np.diff(np.array(inputs), axis=0))))
-    assert du[True] < 0.5 * du[False], du
+    for hessian in ("gauss_newton", "exact"):
+        settings = load_controller_settings(overrides={**circle, "rti_hessian": hessian})
+        metrics = summarize(run_closed_loop(settings, load_sim_settings(), 250))
+        assert metrics["solver_failures"] == 0
+        du[hessian] = metrics["mean_abs_du"]
+    assert du["exact"] < 0.6 * du["gauss_newton"], du

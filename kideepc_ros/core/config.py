@@ -158,6 +158,11 @@ class ControllerSettings:
     gn_step_tolerance: float = _spec(0.1, "-", "change of the first input (against the "
                                      "previous plan) that calls for another QP (ours)",
                                      low=0.0, low_open=True)
+    rti_hessian: str = _spec("exact", "-", "Hessian of the rti QPs in the reduced form: "
+                             "exact (the kinematic residual's curvature added to J'J where "
+                             "the QP stays convex; no chattering far from the reference) or "
+                             "gauss_newton (J'J only); the full form and NMPC use "
+                             "gauss_newton (ours)", choices=("exact", "gauss_newton"))
     warmup_iterations: int = _spec(10, "-", "Gauss-Newton QPs at the first tracking step "
                                    "(no previous plan to linearise about)", low=1, high=100)
     max_consecutive_failures: int = _spec(5, "-", "failed solves in a row served from the "

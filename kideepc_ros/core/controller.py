@@ -95,7 +95,8 @@ class RecedingHorizonController:
         start = time.perf_counter()
         self.problem = build_problem(settings)
         self.solver = build_solver(self.problem, settings.solver, settings.qp_solver,
-                                   settings.max_iterations, settings.max_solve_time)
+                                   settings.max_iterations, settings.max_solve_time,
+                                   settings.rti_hessian)
         self._plan_function = BufferedFunction(self.problem.plan.expand())
         self.build_time = time.perf_counter() - start
         """Wall time to build the problem and solver (s), paid once."""

@@ -221,28 +221,47 @@ class RtiSolver:
 
 
 class ReducedRtiSolver:
-    """Gauss-Newton real-time iteration on a reduced Hankel problem, in numpy.
+    """Real-time iteration on a reduced Hankel problem, in numpy.
 
     Same iteration as :class:`RtiSolver`, but the products with the basis are formed by
     BLAS instead of an expanded CasADi graph: with ``g = B z`` the Jacobian of the affine
     residual rows is ``W_lin B[lin_rows]`` and that of the constraints ``B[con_rows]``, both
-    fixed until the basis is refreshed, so their Gauss-Newton Hessian ``B_lin' B_lin`` is
-    formed once per refresh. Each iteration evaluates only the kinematic residual (3d) and
-    its Jacobian in the future velocities (a small CasADi Function, 3N x 2(N-1)) and forms
-    ``J B[nl_rows]``. Nothing here depends on T.
+    fixed until the basis is refreshed, so their Hessian ``B_lin' B_lin`` is formed once per
+    refresh. Each iteration evaluates only the kinematic residual (3d) ``r(x)`` of the
+    velocities ``x = B[nl_rows] z`` with its Jacobian ``J`` and curvature (a small CasADi
+    Function), and forms its Hessian in x (2N x 2N), then ``B[nl_rows]' H_x B[nl_rows]``.
+    Nothing here depends on T.
+
+    ``hessian``: ``exact`` takes ``H_x = J'J + sum_i r_i Hess(r_i)``, the true Hessian of
+    ``1/2 ||r||^2``, whenever the QP's Hessian is then positive definite, else the
+    Gauss-Newton ``H_x = J'J``. Gauss-Newton drops the curvature term, which is only small
+    when the residual is (near the reference); far from it (a reference the robot cannot
+    follow) its steps overshoot and the input chatters, while SQP with the exact Hessian
+    converges as IPOPT does (Nocedal & Wright, Numerical Optimization, 2nd ed., Sec. 10.3
+    and 18.1; Gros et al., "From linear to nonlinear MPC: bridging the gap via the
+    real-time iteration", IJC 2020, Sec. 4).
 
     Args:
         problem: a reduced problem (``problem.lifted`` set).
         qp_solver: CasADi conic plugin name.
+        hessian: ``exact`` or ``gauss_newton``.
     """
 
-    def __init__(self, problem: Problem, qp_solver: str = "daqp") -> None:
+    def __init__(self, problem: Problem, qp_solver: str = "daqp",
+                 hessian: str = "exact") -> None:
+        if hessian not in ("exact", "gauss_newton"):
+            raise ValueError(f"unknown hessian '{hessian}'")
         self.problem = problem
         lifted = problem.lifted
         self._lifted = lifted
         rank, n_con = lifted.rank, lifted.con_rows.size
         self._nl = BufferedFunction(lifted.nl) if lifted.nl is not None else None
+        self._nl_value = (BufferedFunction(lifted.nl_value) if lifted.nl_value is not None
+                          else None)
         self._n_nl = int(lifted.nl.nnz_out(0)) if lifted.nl is not None else 0
+        self.exact_hessian = hessian == "exact"
+        self.exact_steps = 0
+        """Iterations that took the exact Hessian (the others: Gauss-Newton)."""
         qp_structure = {"h": ca.Sparsity.dense(rank, rank),
                         "a": ca.Sparsity.dense(n_con, rank)}
         self._qp_function, self._qp = _make_conic(qp_solver, qp_structure)
@@ -265,6 +284,25 @@ class ReducedRtiSolver:
         """Backtrack on a merit function (see :meth:`_damped`)."""
         self.damped_steps = 0
         self.name = f"rti/{qp_solver}"
+
+    def _nl_hessian(self, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The QP's Hessian ``base + B_nl' H_x B_nl`` and the kinematic gradient
+        ``B_nl' J' r`` at the point last evaluated by the residual Function."""
+        nl, n_x = self._nl, self._b_nl.shape[0]
+        jacobian_t = nl.outputs[1].reshape(n_x, self._n_nl)  # J' (J is column-major)
+        gradient = self._b_nl_t @ (jacobian_t @ nl.outputs[0])
+        gauss_newton = jacobian_t @ jacobian_t.T
+        if self.exact_hessian:
+            exact = base + self._b_nl_t @ (gauss_newton + nl.outputs[2].reshape(n_x, n_x)) \
+                @ self._b_nl
+            try:
+                np.linalg.cholesky(exact)  # DAQP and the KKT shortcut need it definite
+            except np.linalg.LinAlgError:
+                pass
+            else:
+                self.exact_steps += 1
+                return exact, gradient
+        return base + self._b_nl_t @ gauss_newton @ self._b_nl, gradient
 
     def _equality_step(self, hessian: np.ndarray, gradient: np.ndarray, lba: np.ndarray,
                        uba: np.ndarray) -> np.ndarray | None:
@@ -300,6 +338,7 @@ class ReducedRtiSolver:
         lifted = self._lifted
         basis = lifted.basis.basis
         self._b_nl = np.ascontiguousarray(basis[lifted.nl_rows])
+        self._b_nl_t = np.ascontiguousarray(self._b_nl.T)
         self._b_lin = basis[lifted.lin_rows] * lifted.lin_weights[:, None]
         self._h_lin = self._b_lin.T @ self._b_lin
         self._b_con = basis[lifted.con_rows]
@@ -334,12 +373,11 @@ class ReducedRtiSolver:
             hessian = self._h_lin + regulariser
             gradient = self._b_lin.T @ r_lin + regulariser @ w
             if nl is not None:
-                nl.inputs[0][:] = self._b_nl @ w
+                np.matmul(self._b_nl, w, out=nl.inputs[0])
                 nl.inputs[1][:] = lifted.p_nl
                 nl()
-                jacobian = nl.outputs[1].reshape(-1, self._n_nl).T @ self._b_nl
-                hessian += jacobian.T @ jacobian
-                gradient += jacobian.T @ nl.outputs[0]
+                hessian, nl_gradient = self._nl_hessian(hessian)
+                gradient += nl_gradient
             constraint = self._b_con @ w - lifted.con_offset
             np.subtract(problem.lbg, constraint, out=lba)
             np.subtract(problem.ubg, constraint, out=uba)
@@ -390,15 +428,16 @@ class ReducedRtiSolver:
         merit function decreases: far from the reference the linearised kinematics can
         overshoot, and a full step then flips the input between its bounds tick after tick.
         Near the solution the full step decreases the merit and is taken unchanged."""
-        lifted, nl = self._lifted, self._nl
+        lifted, nl = self._lifted, self._nl_value
         before = self._merit(w, r_lin, regulariser, constraint, r_nl)
+        if nl is not None:
+            nl.inputs[1][:] = lifted.p_nl
         for _ in range(self.LINE_SEARCH_HALVINGS + 1):
             trial = w + step
             trial_lin = self._b_lin @ trial - self._scaled_offset
             trial_nl = None
             if nl is not None:
-                nl.inputs[0][:] = self._b_nl @ trial
-                nl.inputs[1][:] = lifted.p_nl
+                np.matmul(self._b_nl, trial, out=nl.inputs[0])
                 nl()
                 trial_nl = nl.outputs[0]
             trial_con = self._b_con @ trial - lifted.con_offset
@@ -466,11 +505,13 @@ class IpoptSolver:
 
 
 def build_solver(problem: Problem, solver: str, qp_solver: str = "daqp",
-                 max_iterations: int = 100, max_solve_time: float = 0.04):
-    """The solver named by the ``solver`` parameter (``rti`` or ``ipopt``)."""
+                 max_iterations: int = 100, max_solve_time: float = 0.04,
+                 hessian: str = "exact"):
+    """The solver named by the ``solver`` parameter (``rti`` or ``ipopt``); ``hessian``
+    applies to the reduced form's rti solver."""
     if solver == "rti":
         if problem.lifted is not None:
-            return ReducedRtiSolver(problem, qp_solver)
+            return ReducedRtiSolver(problem, qp_solver, hessian)
         if qp_solver == "osqp" and problem.name in ("kideepc", "deepc"):
             warnings.warn(
                 "parameter 'qp_solver' = osqp with 'hankel_form' = full: the condensed "
