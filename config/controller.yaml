@@ -68,6 +68,8 @@ controller:
     reference_size: [2.0, 1.0]
     # time for one loop of the reference (ours). [double] unit: s; > 0.0
     reference_period: 40.0
+    # a stop of the built-in reference: its start (tracking time) and length; it slows down over 3 s before and speeds up over 3 s after (a waypoint dwell; length 0: none) (ours). [double[]] unit: s; >= 0.0
+    reference_stop: [0.0, 0.0]
     # robot: the reference starts at the pose the collection phase ends in; origin: as defined. [string] unit: -; one of robot|origin
     reference_anchor: robot
     # tau_v of the NMPC model (nmpc only: assumed known). [double] unit: s; > 0.0

@@ -236,3 +236,17 @@ def test_unfollowable_circle_does_not_chatter():
         assert metrics["solver_failures"] == 0
         du[hessian] = metrics["mean_abs_du"]
     assert du["exact"] < 0.6 * du["gauss_newton"], du
+
+
+def test_reference_with_a_stop_longer_than_the_data_window():
+    # Issue 9: a 15 s stop (the data window is 7.5 s). It used to fill the window with rest
+    # data: the robot stayed still for ~6 s after the reference moved on, then raced.
+    settings = load_controller_settings(overrides={"reference_stop": [10.0, 15.0]})
+    trace = run_closed_loop(settings, load_sim_settings(), 1000)
+    tracked = trace.tracking()
+    error = np.hypot(*(tracked.state[:, :2] - tracked.reference[:, :2]).T)
+    moving_again = tracked.time - tracked.time[0] > 10.0 + 15.0 + 6.0
+    assert summarize(trace)["solver_failures"] == 0
+    assert error.mean() < 0.01 and error[moving_again].max() < 0.01  # measured 0.003, 0.006
+    assert trace.window_excitation["persistently_exciting"]
+    assert trace.window_excitation["rest_skips"] > 200  # the stop's repeats kept out

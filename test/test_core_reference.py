@@ -184,3 +184,24 @@ def test_a_timed_stop_holds_the_heading():
     xy = np.array([[0, 0], [0, 1], [0, 2], [0, 2], [0, 2], [0, 2], [0, 3], [0, 4]], float)
     path = TimedPath.from_waypoints(times, xy)
     np.testing.assert_allclose(path.poses(np.array([3.0, 4.0, 4.5]))[:, 2], np.pi / 2)
+
+
+def test_stopping_path_brakes_waits_and_goes_on():
+    from kideepc_ros.core.reference import StoppingPath, builtin_reference
+
+    path = StoppingPath(figure_eight(), start=10.0, duration=15.0, ramp=3.0)
+    t = np.arange(0.0, 60.0, 0.01)
+    along = path.path_time(t)
+    speed = np.gradient(along, t)
+    assert np.all(np.diff(along) >= 0.0)
+    assert np.allclose(along[t < 10.0], t[t < 10.0])
+    assert np.allclose(speed[(t > 13.1) & (t < 27.9)], 0.0)  # standing
+    assert np.allclose(along[t > 31.1], t[t > 31.1] - 18.0)  # 15 s + half of each ramp
+    assert np.max(np.abs(np.diff(speed))) < 0.01  # no jump in speed
+    held = path.poses(np.array([14.0, 20.0, 27.0]))
+    assert np.allclose(held, held[0])  # pose and heading held at rest
+    assert np.allclose(path.anchored(np.array([1.0, 2.0, 0.5])).poses(0.0), [1.0, 2.0, 0.5])
+    assert isinstance(builtin_reference("figure_eight", [2.0, 1.0], 40.0, [10.0, 15.0]),
+                      StoppingPath)
+    assert not isinstance(builtin_reference("circle", [2.0, 1.0], 40.0, [10.0, 0.0]),
+                          StoppingPath)

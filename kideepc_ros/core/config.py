@@ -139,6 +139,11 @@ class ControllerSettings:
                                  low=0.0, length=2, low_open=True)
     reference_period: float = _spec(40.0, "s", "time for one loop of the reference (ours)",
                                     low=0.0, low_open=True)
+    reference_stop: list[float] = _spec([0.0, 0.0], "s", "a stop of the built-in reference: "
+                                        "its start (tracking time) and length; it slows "
+                                        "down over 3 s before and speeds up over 3 s after "
+                                        "(a waypoint dwell; length 0: none) (ours)",
+                                        low=0.0, length=2)
     reference_anchor: str = _spec("robot", "-", "robot: the reference starts at the pose the "
                                   "collection phase ends in; origin: as defined",
                                   choices=("robot", "origin"))

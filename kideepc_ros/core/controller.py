@@ -112,7 +112,8 @@ class RecedingHorizonController:
         """The Hankel columns (3c) (None for NMPC); :attr:`data` keeps the samples."""
         self.recent = SlidingWindow(settings.t_ini, N_INPUT, N_STATE)
         self._base_reference = reference or builtin_reference(
-            settings.reference, settings.reference_size, settings.reference_period)
+            settings.reference, settings.reference_size, settings.reference_period,
+            settings.reference_stop)
         self._anchor = settings.reference_anchor == "robot" if reference is None else False
         self.reference: TimedPath | None = None
         self.phase = COLLECTING

@@ -3,7 +3,8 @@
 Every reference is a :class:`TimedPath`: timed positions with the heading taken from the
 tangent and unwrapped, so it can be compared with the robot's unwrapped heading. The built-in
 figure-eight and circle are periodic paths; :meth:`TimedPath.from_waypoints` takes any timed
-list of positions, such as the poses and stamps of a ``nav_msgs/Path``. A planner's path gives
+list of positions, such as the poses and stamps of a ``nav_msgs/Path``; a
+:class:`StoppingPath` adds a stop to one. A planner's path gives
 geometry only (its stamps are all equal or zero): :func:`time_parametrised_path` times it for a
 unicycle (segment headings, turns at the corners, a speed profile within v, ω and acceleration
 bounds), and :func:`reference_from_path` picks one or the other from the stamps.
@@ -14,6 +15,9 @@ tracking error then shows the convergence from the robot's velocity at that mome
 """
 
 from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -135,13 +139,51 @@ def circle(radius: float = 2.0, period: float = 40.0, samples: int = 4000) -> Ti
                          lambda p: radius * (1.0 - np.cos(p)))
 
 
-def builtin_reference(kind: str, size: list[float], period: float) -> TimedPath:
-    """The reference named by the ``reference`` parameter."""
+@dataclass(frozen=True)
+class StoppingPath:
+    """``path`` with a stop: from ``start`` (s) the reference decelerates linearly to rest
+    over ``ramp`` (s), stands for ``duration`` (s) at the pose it reached, then accelerates
+    back over ``ramp`` and follows ``path`` on, ``duration + ramp`` behind it. Its pose (and
+    heading) is held at rest: a waypoint dwell, a traffic stop."""
+
+    path: TimedPath
+    start: float
+    duration: float
+    ramp: float = 3.0
+
+    def path_time(self, t: np.ndarray) -> np.ndarray:
+        """The time along ``path`` reached at time ``t`` (s): the integral of the speed
+        factor (1, ramping to 0, 0, ramping back to 1)."""
+        t = np.asarray(t, dtype=float)
+        start, ramp, rest = self.start, self.ramp, self.duration
+        braking = np.clip(t - start, 0.0, ramp)
+        going = np.clip(t - start - ramp - rest, 0.0, ramp)
+        after = np.maximum(t - start - 2.0 * ramp - rest, 0.0)
+        return (np.minimum(t, start) + braking - braking ** 2 / (2.0 * ramp)
+                + going ** 2 / (2.0 * ramp) + after)
+
+    def poses(self, t: np.ndarray | float) -> np.ndarray:
+        """Reference poses at times ``t`` (s): (len(t), 3), or (3,) for a scalar."""
+        return self.path.poses(self.path_time(t))
+
+    def anchored(self, pose: np.ndarray) -> StoppingPath:
+        """The same, with ``path`` anchored at ``pose`` (see :meth:`TimedPath.anchored`)."""
+        return dataclasses.replace(self, path=self.path.anchored(pose))
+
+
+def builtin_reference(kind: str, size: list[float], period: float,
+                      stop: list[float] | None = None) -> TimedPath | StoppingPath:
+    """The reference named by the ``reference`` parameter, with the ``reference_stop``
+    ``[start, length]`` (s) if its length is not 0."""
     if kind == "figure_eight":
-        return figure_eight(size[0], size[1], period)
-    if kind == "circle":
-        return circle(size[0], period)
-    raise ValueError(f"unknown reference '{kind}'")
+        path = figure_eight(size[0], size[1], period)
+    elif kind == "circle":
+        path = circle(size[0], period)
+    else:
+        raise ValueError(f"unknown reference '{kind}'")
+    if stop is not None and stop[1] > 0.0:
+        return StoppingPath(path, stop[0], stop[1])
+    return path
 
 
 # --------------------------------------------------------------------- geometric paths
