@@ -70,6 +70,8 @@ controller:
     reference_period: 40.0
     # a stop of the built-in reference: its start (tracking time) and length; it slows down over 3 s before and speeds up over 3 s after (a waypoint dwell; length 0: none) (ours). [double[]] unit: s; >= 0.0
     reference_stop: [0.0, 0.0]
+    # with reference_anchor robot: the built-in reference's start pose in the frame of the robot's pose when tracking starts (e.g. [-3, 0, 3.14159]: 3 m behind it, facing it; a large initial error) (ours). [double[]] unit: m, m, rad
+    reference_offset: [0.0, 0.0, 0.0]
     # robot: the reference starts at the pose the collection phase ends in; origin: as defined. [string] unit: -; one of robot|origin
     reference_anchor: robot
     # tau_v of the NMPC model (nmpc only: assumed known). [double] unit: s; > 0.0

@@ -189,14 +189,12 @@ def test_standstill_does_not_flood_the_data_window(tolerance, keeps_excitation):
     assert (controller.rest_skips > 0) is keeps_excitation
 
 
-def _offset_run_du(settings, line_search: bool = True) -> float:
+def _offset_run_du(overrides: dict, line_search: bool = True) -> float:
     """Mean |du| of 200 tracking steps with the reference 3 m behind the robot, turned by
     180 degrees."""
-    from kideepc_ros.core.reference import figure_eight
-
-    pose = run_closed_loop(settings, load_sim_settings(), 1).tracking().state[0, :3]
-    start = pose + np.array([-3.0 * np.cos(pose[2]), -3.0 * np.sin(pose[2]), np.pi])
-    controller = RecedingHorizonController(settings, figure_eight().anchored(start))
+    settings = load_controller_settings(overrides={**overrides,
+                                                   "reference_offset": [-3.0, 0.0, np.pi]})
+    controller = RecedingHorizonController(settings)
     controller.solver.line_search = line_search
     plant = SimulatedUGV(load_sim_settings())
     inputs = []
@@ -213,11 +211,11 @@ def _offset_run_du(settings, line_search: bool = True) -> float:
 def test_large_start_offset_does_not_chatter():
     # Issue 9: one undamped Gauss-Newton step a tick made the input flip between its bounds.
     # The line search stops that; the exact Hessian (the default) needs no damping here.
-    gauss_newton = load_controller_settings(overrides={"rti_hessian": "gauss_newton"})
+    gauss_newton = {"rti_hessian": "gauss_newton"}
     undamped = _offset_run_du(gauss_newton, line_search=False)
     damped = _offset_run_du(gauss_newton)
-    exact = _offset_run_du(load_controller_settings())
-    assert damped < 0.5 * undamped, (damped, undamped)  # measured 0.024 against 0.071
+    exact = _offset_run_du({})
+    assert damped < 0.5 * undamped, (damped, undamped)
     # Measured 0.0189, as IPOPT's 0.0189 on the same case.
     assert exact < 0.9 * damped and exact < 0.25 * undamped, (exact, damped, undamped)
 

@@ -144,6 +144,11 @@ class ControllerSettings:
                                         "down over 3 s before and speeds up over 3 s after "
                                         "(a waypoint dwell; length 0: none) (ours)",
                                         low=0.0, length=2)
+    reference_offset: list[float] = _spec([0.0, 0.0, 0.0], "m, m, rad", "with reference_anchor "
+                                          "robot: the built-in reference's start pose in the "
+                                          "frame of the robot's pose when tracking starts "
+                                          "(e.g. [-3, 0, 3.14159]: 3 m behind it, facing it; "
+                                          "a large initial error) (ours)", length=3)
     reference_anchor: str = _spec("robot", "-", "robot: the reference starts at the pose the "
                                   "collection phase ends in; origin: as defined",
                                   choices=("robot", "origin"))

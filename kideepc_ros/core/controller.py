@@ -242,7 +242,7 @@ class RecedingHorizonController:
             self._start_tracking(state)
         elif self._rebased and not self._resync_needed:  # restart once tracking resumes
             if self.phase != COLLECTING and self._anchor:
-                self.reference = self._base_reference.anchored(state[:N_KIN])
+                self.reference = self._base_reference.anchored(self._anchor_pose(state))
                 self._reference_start = self.tracking_step + 1
             self._rebased = False
         if self.phase == COLLECTING:
@@ -293,9 +293,17 @@ class RecedingHorizonController:
 
     def _start_tracking(self, state: np.ndarray) -> None:
         self.phase = TRACKING
-        self.reference = (self._base_reference.anchored(state[:N_KIN]) if self._anchor
-                          else self._base_reference)
+        self.reference = (self._base_reference.anchored(self._anchor_pose(state))
+                          if self._anchor else self._base_reference)
         self._reference_start = 0
+
+    def _anchor_pose(self, state: np.ndarray) -> np.ndarray:
+        """Where an anchored built-in reference starts: ``reference_offset`` from the robot's
+        pose, in the robot's frame."""
+        dx, dy, dtheta = self.settings.reference_offset
+        c, s = np.cos(state[2]), np.sin(state[2])
+        return np.array([state[0] + c * dx - s * dy, state[1] + s * dx + c * dy,
+                         state[2] + dtheta])
 
     def _realign_reference(self, state: np.ndarray) -> None:
         """Tracking resumes after a gap: go on from the reference pose nearest the robot,
