@@ -22,6 +22,7 @@ setup(
         "ros-jazzy-rmw-fastrtps-cpp",
         "casadi>=3.6",
         "numpy",
+        "scipy",
         "pyyaml",
         "mcap",
         "mcap-ros2-support",

@@ -11,7 +11,7 @@ from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.controller import RecedingHorizonController
 from kideepc_ros.core.plant import SimulatedUGV
 from kideepc_ros.core.problems import build_problem
-from kideepc_ros.core.solvers import IpoptSolver, RtiSolver
+from kideepc_ros.core.solvers import IpoptSolver, ReducedRtiSolver, RtiSolver
 
 pytestmark: list = []  # fast tier: no ROS, no install
 
@@ -55,6 +55,26 @@ def test_gauss_newton_converges_to_the_ipopt_solution(method):
     g = np.asarray(ca.Function("g", [problem.w, problem.p], [problem.constraints])(
         gauss_newton.w, gauss_newton.parameters)).ravel()
     assert np.all(g >= problem.lbg - 1e-6) and np.all(g <= problem.ubg + 1e-6)
+
+
+@pytest.mark.parametrize("method", ["kideepc", "deepc"])
+@pytest.mark.parametrize("hessian", ["exact", "gauss_newton"])
+def test_reduced_solver_converges_to_the_ipopt_solution(method, hessian):
+    # The reduced solver evaluates the residual and its derivatives in numpy, IPOPT the
+    # symbolic problem: both must be the same problem (and both converge to its solution).
+    settings, controller, data, w0 = _step_data(method)
+    problem = controller.problem
+    solver = ReducedRtiSolver(problem, "daqp", hessian)
+    fast = solver.solve(w0, data, iterations=8)
+    assert fast.success, fast.status
+    exact = IpoptSolver(problem, max_iterations=200, max_wall_time=30.0).solve(w0, data)
+    assert exact.success, exact.status
+    parameters = problem.parameters(data)
+    np.testing.assert_allclose(np.asarray(problem.plan(fast.w, parameters)[0]),
+                               np.asarray(problem.plan(exact.w, exact.parameters)[0]),
+                               atol=2e-4)
+    if method == "kideepc" and hessian == "exact":
+        assert solver.exact_steps == 8
 
 
 def test_one_qp_solves_deepc_exactly():

@@ -103,10 +103,11 @@ class ColumnWindow:
     def __init__(self, columns: int, depth: int, u_depth: int, n_input: int,
                  n_state: int) -> None:
         self.depth, self.u_depth = depth, u_depth
-        self.inputs = np.zeros((u_depth * n_input, columns))
-        """Input Hankel, shape (u_depth m, C), oldest column first."""
-        self.states = np.zeros((depth * n_state, columns))
-        """State Hankel (full state), shape (depth n, C), oldest column first."""
+        # A ring of columns: a push writes one column instead of shifting C of them (the
+        # ordered matrices are formed only when asked for, e.g. by the full form).
+        self._inputs = np.zeros((u_depth * n_input, columns))
+        self._states = np.zeros((depth * n_state, columns))
+        self._ordered: tuple[np.ndarray, np.ndarray] | None = None
         self._tail_u = np.zeros((depth, n_input))
         self._tail_x = np.zeros((depth, n_state))
         self._run = 0
@@ -121,17 +122,41 @@ class ColumnWindow:
         self._tail_u[-1], self._tail_x[-1] = u, x
         if self._run < self.depth:
             return False
-        self.inputs[:, :-1] = self.inputs[:, 1:]
-        self.states[:, :-1] = self.states[:, 1:]
-        self.inputs[:, -1] = self._tail_u[: self.u_depth].ravel()
-        self.states[:, -1] = self._tail_x.ravel()
+        slot = self.count % self._inputs.shape[1]
+        self._inputs[:, slot] = self._tail_u[: self.u_depth].ravel()
+        self._states[:, slot] = self._tail_x.ravel()
         self.count += 1
+        self._ordered = None
         return True
+
+    def column(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """Column ``j`` (0: the oldest, -1: the newest) of (:attr:`inputs`, :attr:`states`),
+        without forming the matrices."""
+        slot = (self.count + j) % self._inputs.shape[1]
+        return self._inputs[:, slot], self._states[:, slot]
+
+    def _in_order(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._ordered is None:
+            shift = -(self.count % self._inputs.shape[1])
+            self._ordered = (np.roll(self._inputs, shift, axis=1),
+                             np.roll(self._states, shift, axis=1))
+        return self._ordered
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """Input Hankel, shape (u_depth m, C), oldest column first (columns never filled
+        are zero)."""
+        return self._in_order()[0]
+
+    @property
+    def states(self) -> np.ndarray:
+        """State Hankel (full state), shape (depth n, C), oldest column first."""
+        return self._in_order()[1]
 
     @property
     def full(self) -> bool:
         """Every column holds data."""
-        return self.count >= self.inputs.shape[1]
+        return self.count >= self._inputs.shape[1]
 
     def state_rows(self, components: slice) -> np.ndarray:
         """The state Hankel restricted to ``components`` of the state (e.g. x_dyn)."""
@@ -197,6 +222,11 @@ class HankelBasis:
             raise ValueError(f"{self.regressor_rows.size} regressor rows for rank {rank}")
         self.u_depth, self.x_depth = u_depth, x_depth
         self.x_columns = np.asarray(x_columns)
+        # A slice where the components are consecutive: a view, not a fancy-index copy.
+        self._x_select = (slice(int(self.x_columns[0]), int(self.x_columns[-1]) + 1)
+                          if np.array_equal(self.x_columns,
+                                            np.arange(self.x_columns[0], self.x_columns[-1] + 1))
+                          else self.x_columns)
         self.rank, self.refresh, self.gap, self.track = rank, refresh, gap, track
         self.last_gap = float("nan")
         """``lambda_r / lambda_{r+1}`` at the last gated refresh."""
@@ -217,6 +247,10 @@ class HankelBasis:
         self._first: np.ndarray | None = None
         self._last: np.ndarray | None = None
         self._since_refresh = 0
+        self._three_columns: np.ndarray | None = None  # _slide's work arrays
+        self._rank_two_left = np.zeros((rank, 2))
+        self._rank_two_right = np.zeros((2, rank))
+        self._two_by_two = np.zeros((2, 2))
 
     # ------------------------------------------------------------------------- data
     def column(self, inputs: np.ndarray, states: np.ndarray, j: int) -> np.ndarray:
@@ -293,9 +327,13 @@ class HankelBasis:
 
     def stacked(self, window: ColumnWindow, j: int) -> np.ndarray:
         """Column j of D from a column window."""
-        n_state = window.states.shape[0] // window.depth
-        states = window.states[:, j].reshape(window.depth, n_state)[: self.x_depth]
-        return np.concatenate([window.inputs[:, j], states[:, self.x_columns].ravel(), [1.0]])
+        inputs, states = window.column(j)
+        column = np.empty(inputs.size + self.x_depth * self.x_columns.size + 1)
+        column[: inputs.size] = inputs
+        column[inputs.size:-1].reshape(self.x_depth, -1)[:] = (
+            states.reshape(window.depth, -1)[: self.x_depth, self._x_select])
+        column[-1] = 1.0
+        return column
 
     def stacked_matrix(self, window: ColumnWindow) -> np.ndarray:
         """The whole D from a column window (rows x C)."""
@@ -332,37 +370,46 @@ class HankelBasis:
             if not changed:
                 self._recompute_metric()
             return changed, None if shifted is None else self.basis.T @ shifted
-        b_new, b_old, b_second = (self.basis.T @ np.column_stack([new, old, second])).T
+        # b_new, b_old, b_second = B' [new, old, second], in one product.
+        stacked = self._three_columns
+        stacked[0], stacked[1], stacked[2] = new, old, second
+        projected = stacked @ self.basis  # rows: b_new, b_old, b_second
+        b_new = projected[0]
         minv = self.metric_inverse
         if warm is not None:
             y = minv @ warm
             warm = self._cross_r @ y + b_new * float(self._b_last @ y)
-        self._cross_r += (np.column_stack([b_new, -b_second])
-                          @ np.vstack([self._b_last, b_old]))
-        self._b_last = b_new
+        # B'CB gains b_new b_last' and loses b_second b_old'.
+        left, right = self._rank_two_left, self._rank_two_right
+        left[:, 0], right[0] = b_new, self._b_last
+        np.negative(projected[2], out=left[:, 1])
+        right[1] = projected[1]
+        self._cross_r += left @ right
+        self._b_last = b_new.copy()
         self._pending.append((new, old, second, last))
         if len(self._pending) >= self._MAX_PENDING:
             self._materialise()
         # Woodbury for M + b_new b_new' - b_old b_old': one rank-2 update of M^-1.
-        u = np.column_stack([b_new, b_old])
-        mu = minv @ u
-        capacitance = u.T @ mu
-        capacitance[0, 0] += 1.0
-        capacitance[1, 1] -= 1.0
-        determinant = capacitance[0, 0] * capacitance[1, 1] - capacitance[0, 1] ** 2
+        u = projected[:2]  # rows b_new, b_old
+        mu = minv @ u.T
+        capacitance = u @ mu
+        c00, c01, c11 = capacitance[0, 0] + 1.0, capacitance[0, 1], capacitance[1, 1] - 1.0
+        determinant = c00 * c11 - c01 * c01
         # M' stays positive definite iff 1 + b_new' M^-1 b_new > 0 (always) and the
         # downdate keeps it so: det(C) < 0 with C = diag(1, -1) + U' M^-1 U.
-        if determinant >= -1e-12 * max(1.0, abs(capacitance[0, 0])):
+        if determinant >= -1e-12 * max(1.0, abs(c00)):
             self.metric_resets += 1  # rounding would lose definiteness: recompute
             self._recompute_metric()
             return False, warm
-        inverse = np.array([[capacitance[1, 1], -capacitance[0, 1]],
-                            [-capacitance[0, 1], capacitance[0, 0]]]) / determinant
-        minv -= mu @ inverse @ mu.T
+        inverse = self._two_by_two
+        inverse[0, 0], inverse[0, 1] = c11 / determinant, -c01 / determinant
+        inverse[1, 0], inverse[1, 1] = -c01 / determinant, c00 / determinant
+        minv -= (mu @ inverse) @ mu.T
         return False, warm
 
     def _rebuild(self, d: np.ndarray) -> bool:
         self.rows = d.shape[0]
+        self._three_columns = np.zeros((3, self.rows))
         self._gram = d @ d.T
         self._cross = d[:, 1:] @ d[:, :-1].T
         self._pending.clear()

@@ -84,6 +84,7 @@ from .model import (
     VelocityLagDynamics,
     rollout_kinematics,
 )
+from .pose_residual import PoseResidual
 
 
 @dataclass
@@ -335,13 +336,13 @@ class ReducedStructure:
         basis: the data basis, updated as the window slides.
         rank: r.
         lambda_alpha: weight of ``||alpha||^2 = z' M^-1 z``.
-        nl: CasADi Function ``(x, p_nl) -> (r_nl, d r_nl / dx, sum_i r_nl,i d^2 r_nl,i /
-            dx^2)`` (dense) of ``x = g[nl_rows]``, or None when the residual is affine in g
-            (DeePC).
+        nl: CasADi Function ``(x, p_nl) -> r_nl`` of ``x = g[nl_rows]``, or None when the
+            residual is affine in g (DeePC).
         nl_rows, lin_rows, con_rows: row indices into g.
         lin_weights: weights of the affine residual rows.
         fill: ``StepData -> (p_nl, lin_offset, con_offset)``.
-        nl_value: ``(x, p_nl) -> r_nl`` alone (the line search's trial points), or None.
+        pose: the same residual with its derivatives in z, in numpy (the solver's), or
+            None.
     """
 
     basis: HankelBasis
@@ -353,7 +354,7 @@ class ReducedStructure:
     lin_weights: np.ndarray
     con_rows: np.ndarray
     fill: object
-    nl_value: ca.Function | None = None
+    pose: PoseResidual | None = None
     p_nl: np.ndarray | None = None
     lin_offset: np.ndarray | None = None
     con_offset: np.ndarray | None = None
@@ -423,7 +424,7 @@ def _reduced_problem(name: str, settings: ControllerSettings, structure: Reduced
     g = ca.mtimes(p_b, z)
     parts = []
     if structure.nl is not None:
-        parts.append(structure.nl(g[structure.nl_rows.tolist()], p_nl)[0])
+        parts.append(structure.nl.call([g[structure.nl_rows.tolist()], p_nl])[0])
     parts.append(structure.lin_weights * (g[structure.lin_rows.tolist()] - p_lin))
     residual = ca.vertcat(*parts)
     constraints = g[structure.con_rows.tolist()] - p_con
@@ -474,13 +475,9 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
     x_dyn = ca.horzcat(x_dyn0, ca.reshape(xf[N_DYN:], N_DYN, horizon - 1))
     poses = rollout_kinematics(pose0, x_dyn, settings.sample_time, kinematics_rule(settings))
     r_nl = ca.vec(ca.diag(sqrt_q) @ (poses - ref))
-    # The residual's curvature sum_i r_i Hess(r_i): the exact Hessian of 1/2 ||r||^2 is
-    # J'J plus this (see ReducedRtiSolver); formed as the Hessian of lam' r at lam = r.
-    multipliers = ca.SX.sym("lam", r_nl.numel())
-    curvature = ca.substitute(ca.hessian(ca.dot(multipliers, r_nl), xf)[0], multipliers, r_nl)
-    nl = ca.Function("pose_residual", [xf, p_nl],
-                     [r_nl, ca.densify(ca.jacobian(r_nl, xf)), ca.densify(curvature)])
-    nl_value = ca.Function("pose_residual_value", [xf, p_nl], [r_nl])
+    nl = ca.Function("pose_residual", [xf, p_nl], [r_nl])
+    pose = PoseResidual(horizon, settings.sample_time, kinematics_rule(settings), sqrt_q,
+                        fitted)
 
     lin_rows = np.concatenate([u_future, x_ini])
     lin_weights = np.concatenate([np.tile(sqrt_r, horizon),
@@ -505,7 +502,7 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
                         settings.basis_tracking == "on", np.concatenate([u_ini, one]),
                         regressors)
     structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl, nl_rows,
-                                 lin_rows, lin_weights, con_rows, fill, nl_value)
+                                 lin_rows, lin_weights, con_rows, fill, pose)
 
     def plan_outputs(g, p_nl_sym, p_lin):
         x_dyn_now = g[x_now.tolist()] if fitted else p_nl_sym[:N_DYN]

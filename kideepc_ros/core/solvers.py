@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from scipy.linalg import lapack
 
 from .problems import Problem, StepData
 
@@ -37,7 +38,9 @@ class SolveResult:
         status: solver's own return status text.
         iterations: solver iterations (RTI: the number of QPs).
         solve_time: wall time of the solver call(s) only (s).
-        parameters: the problem's parameter vector ``p`` of this step (for the plan).
+        parameters: the problem's parameter vector ``p`` of this step (for the plan); None
+            from :class:`ReducedRtiSolver`, whose plan is evaluated in numpy (forming ``p``
+            would copy the basis every tick; ``problem.parameters(data)`` gives it).
         qp_time: wall time inside the QP solver (s); for IPOPT the whole solve.
     """
 
@@ -46,7 +49,7 @@ class SolveResult:
     status: str
     iterations: int
     solve_time: float
-    parameters: np.ndarray
+    parameters: np.ndarray | None
     qp_time: float = 0.0
 
 
@@ -220,6 +223,15 @@ class RtiSolver:
         return SolveResult(w, success, status, iterations, elapsed, p, qp_elapsed)
 
 
+INDEFINITE = "indefinite"
+"""What :meth:`ReducedRtiSolver._equality_step` returns for a Hessian that is not convex."""
+
+
+def _definite(matrix: np.ndarray) -> bool:
+    """Whether the symmetric ``matrix`` is positive definite (a Cholesky factorisation)."""
+    return lapack.dpotrf(matrix.T)[1] == 0  # symmetric: .T is its Fortran order, no copy
+
+
 class ReducedRtiSolver:
     """Real-time iteration on a reduced Hankel problem, in numpy.
 
@@ -255,10 +267,8 @@ class ReducedRtiSolver:
         lifted = problem.lifted
         self._lifted = lifted
         rank, n_con = lifted.rank, lifted.con_rows.size
-        self._nl = BufferedFunction(lifted.nl) if lifted.nl is not None else None
-        self._nl_value = (BufferedFunction(lifted.nl_value) if lifted.nl_value is not None
-                          else None)
-        self._n_nl = int(lifted.nl.nnz_out(0)) if lifted.nl is not None else 0
+        self._pose = lifted.pose
+        self._x = np.zeros(lifted.nl_rows.size)
         self.exact_hessian = hessian == "exact"
         self.exact_steps = 0
         """Iterations that took the exact Hessian (the others: Gauss-Newton)."""
@@ -285,28 +295,11 @@ class ReducedRtiSolver:
         self.damped_steps = 0
         self.name = f"rti/{qp_solver}"
 
-    def _nl_hessian(self, base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The QP's Hessian ``base + B_nl' H_x B_nl`` and the kinematic gradient
-        ``B_nl' J' r`` at the point last evaluated by the residual Function."""
-        nl, n_x = self._nl, self._b_nl.shape[0]
-        jacobian_t = nl.outputs[1].reshape(n_x, self._n_nl)  # J' (J is column-major)
-        gradient = self._b_nl_t @ (jacobian_t @ nl.outputs[0])
-        gauss_newton = jacobian_t @ jacobian_t.T
-        if self.exact_hessian:
-            exact = base + self._b_nl_t @ (gauss_newton + nl.outputs[2].reshape(n_x, n_x)) \
-                @ self._b_nl
-            try:
-                np.linalg.cholesky(exact)  # DAQP and the KKT shortcut need it definite
-            except np.linalg.LinAlgError:
-                pass
-            else:
-                self.exact_steps += 1
-                return exact, gradient
-        return base + self._b_nl_t @ gauss_newton @ self._b_nl, gradient
-
     def _equality_step(self, hessian: np.ndarray, gradient: np.ndarray, lba: np.ndarray,
-                       uba: np.ndarray) -> np.ndarray | None:
-        """The QP's solution if no inequality is active at it, else None.
+                       uba: np.ndarray) -> np.ndarray | str | None:
+        """The QP's solution if no inequality is active at it; None if one is (or there is
+        no shortcut); :data:`INDEFINITE` if the Hessian is not positive definite on the
+        directions the equalities leave free.
 
         Solves the QP with the equality constraints alone (the initial window (3e) and
         (3f)) and accepts the step only if it satisfies every inequality row (bounds (3g))
@@ -314,8 +307,9 @@ class ReducedRtiSolver:
         then its exact solution; otherwise the QP solver decides the active set. The basis
         is rotated so that the equalities read ``R' d[:k] = b_e`` (see ``pinned_rows`` of
         :class:`~kideepc_ros.core.data.HankelBasis`): ``d[:k]`` by a k x k solve, ``d[k:]``
-        from the reduced (r - k) Hessian. In tracking no bound is active in most steps,
-        and this is several times cheaper than a QP solver call.
+        from the reduced (r - k) Hessian by a Cholesky solve (LAPACK ``dposv``, which
+        reports an indefinite Hessian as well). In tracking no bound is active in most
+        steps, and this is several times cheaper than a QP solver call.
         """
         if not self.equality_shortcut or self._pinned is None:
             return None
@@ -323,10 +317,12 @@ class ReducedRtiSolver:
         step = self._step
         step[:k] = self._pinned_inverse @ lba[self._eq]
         rhs = -(gradient[k:] + hessian[k:, :k] @ step[:k])
-        try:
-            step[k:] = np.linalg.solve(hessian[k:, k:], rhs)
-        except np.linalg.LinAlgError:
-            return None
+        # Symmetric: the transposed C-ordered copy is the Fortran-ordered matrix LAPACK takes.
+        _, solution, info = lapack.dposv(np.ascontiguousarray(hessian[k:, k:]).T, rhs,
+                                         overwrite_a=True, overwrite_b=True)
+        if info != 0:
+            return INDEFINITE
+        step[k:] = solution
         rows = self._b_con_in @ step
         lower, upper = lba[self._in], uba[self._in]
         # NaN fails both comparisons, so a non-finite step is refused too.
@@ -338,7 +334,8 @@ class ReducedRtiSolver:
         lifted = self._lifted
         basis = lifted.basis.basis
         self._b_nl = np.ascontiguousarray(basis[lifted.nl_rows])
-        self._b_nl_t = np.ascontiguousarray(self._b_nl.T)
+        if self._pose is not None:
+            self._pose.use_basis(self._b_nl)
         self._b_lin = basis[lifted.lin_rows] * lifted.lin_weights[:, None]
         self._h_lin = self._b_lin.T @ self._b_lin
         self._b_con = basis[lifted.con_rows]
@@ -356,7 +353,7 @@ class ReducedRtiSolver:
 
     def solve(self, w0: np.ndarray, data: StepData, iterations: int = 1) -> SolveResult:
         """Take ``iterations`` Gauss-Newton steps from ``w0`` on this step's ``data``."""
-        lifted, qp, nl = self._lifted, self._qp, self._nl
+        lifted, qp, pose = self._lifted, self._qp, self._pose
         w = np.array(lifted.prepare(data, w0), dtype=float)
         if lifted.basis.version != self._version:
             self._use_basis()
@@ -370,20 +367,29 @@ class ReducedRtiSolver:
         for _ in range(iterations):
             start = time.perf_counter()
             r_lin = self._b_lin @ w - self._scaled_offset
-            hessian = self._h_lin + regulariser
+            base = self._h_lin + regulariser
+            hessian = base
             gradient = self._b_lin.T @ r_lin + regulariser @ w
-            if nl is not None:
-                np.matmul(self._b_nl, w, out=nl.inputs[0])
-                nl.inputs[1][:] = lifted.p_nl
-                nl()
-                hessian, nl_gradient = self._nl_hessian(hessian)
-                gradient += nl_gradient
+            exact, r_nl = False, None
+            if pose is not None:
+                exact = self.exact_hessian
+                np.matmul(self._b_nl, w, out=self._x)
+                r_nl, kinematic_gradient = pose.evaluate(self._x, lifted.p_nl)
+                gradient += kinematic_gradient
+                hessian = base + pose.hessian(curvature=exact)
             constraint = self._b_con @ w - lifted.con_offset
             np.subtract(problem.lbg, constraint, out=lba)
             np.subtract(problem.ubg, constraint, out=uba)
             qp_start = time.perf_counter()
             step = self._equality_step(hessian, gradient, lba, uba)
-            if step is not None:
+            if exact and (step is INDEFINITE or (step is None and not _definite(hessian))):
+                # The exact Hessian is not convex here: this iteration is Gauss-Newton.
+                exact = False
+                hessian = base + pose.hessian(curvature=False)
+                if step is INDEFINITE:
+                    step = self._equality_step(hessian, gradient, lba, uba)
+            self.exact_steps += exact
+            if step is not None and step is not INDEFINITE:
                 status, success = "equality KKT, no bound active", True
                 self.kkt_steps += 1
             else:
@@ -399,47 +405,39 @@ class ReducedRtiSolver:
             if not success:
                 elapsed += time.perf_counter() - start
                 break
-            if self.line_search:
-                step = self._damped(w, step, r_lin, regulariser, constraint,
-                                    nl.outputs[0] if nl is not None else None)
+            # DeePC's residual is affine: its QP step is the exact minimiser, nothing to damp.
+            if self.line_search and pose is not None and not (
+                    np.max(np.abs(self._b_nl @ step)) <= self.LINE_SEARCH_ABOVE):
+                step = self._damped(w, step, r_lin, regulariser, constraint, r_nl)
             elapsed += time.perf_counter() - start
             w = w + step
-        return SolveResult(w, success, status, iterations, elapsed, lifted.assemble(),
-                           qp_elapsed)
+        return SolveResult(w, success, status, iterations, elapsed, None, qp_elapsed)
 
     MERIT_PENALTY = 1e3
     """Weight of the constraint violation (1-norm) in the line search's merit function."""
 
     def _merit(self, w: np.ndarray, r_lin: np.ndarray, regulariser: np.ndarray,
-               constraint: np.ndarray, r_nl: np.ndarray | None) -> float:
+               constraint: np.ndarray, r_nl: np.ndarray) -> float:
         """``||r||^2 + w' P w + rho * violation`` from residuals already evaluated at ``w``."""
         problem = self.problem
         violation = (np.sum(np.maximum(problem.lbg - constraint, 0.0))
                      + np.sum(np.maximum(constraint - problem.ubg, 0.0)))
-        cost = float(r_lin @ r_lin + w @ (regulariser @ w))
-        if r_nl is not None:
-            cost += float(r_nl @ r_nl)
+        cost = float(r_lin @ r_lin + w @ (regulariser @ w) + r_nl @ r_nl)
         return cost + self.MERIT_PENALTY * float(violation)
 
     def _damped(self, w: np.ndarray, step: np.ndarray, r_lin: np.ndarray,
                 regulariser: np.ndarray, constraint: np.ndarray,
-                r_nl: np.ndarray | None) -> np.ndarray:
-        """The Gauss-Newton step, halved (at most :data:`LINE_SEARCH_HALVINGS` times) until the
-        merit function decreases: far from the reference the linearised kinematics can
+                r_nl: np.ndarray) -> np.ndarray:
+        """The step, halved (at most :data:`LINE_SEARCH_HALVINGS` times) until the merit
+        function decreases: far from the reference the linearised kinematics can
         overshoot, and a full step then flips the input between its bounds tick after tick.
         Near the solution the full step decreases the merit and is taken unchanged."""
-        lifted, nl = self._lifted, self._nl_value
+        lifted = self._lifted
         before = self._merit(w, r_lin, regulariser, constraint, r_nl)
-        if nl is not None:
-            nl.inputs[1][:] = lifted.p_nl
         for _ in range(self.LINE_SEARCH_HALVINGS + 1):
             trial = w + step
             trial_lin = self._b_lin @ trial - self._scaled_offset
-            trial_nl = None
-            if nl is not None:
-                np.matmul(self._b_nl, trial, out=nl.inputs[0])
-                nl()
-                trial_nl = nl.outputs[0]
+            trial_nl = self._pose.value(self._b_nl @ trial, lifted.p_nl)
             trial_con = self._b_con @ trial - lifted.con_offset
             if self._merit(trial, trial_lin, regulariser, trial_con, trial_nl) <= before:
                 return step
@@ -448,6 +446,12 @@ class ReducedRtiSolver:
         return step
 
     LINE_SEARCH_HALVINGS = 3
+
+    LINE_SEARCH_ABOVE = 0.1
+    """The merit test runs on steps that move a planned velocity by more than this (m/s,
+    rad/s). Smaller steps are taken whole: in tracking they are most steps (median 0.03,
+    p99 0.06 noise-free, 0.09 with 1 cm odometry noise), the line search never shortened
+    one of them, and the test costs about a tenth of the tick (measured)."""
 
 
 class IpoptSolver:

@@ -563,8 +563,8 @@ class Supervisor:
 def _fill(record: TickRecord, state: np.ndarray, result: StepResult) -> None:
     """Copy a controller step into the tick record."""
     record.phase = str(result.phase)
-    record.x, record.y, record.theta, record.v, record.omega = (float(v) for v in state)
-    record.ref_x, record.ref_y, record.ref_theta = (float(v) for v in result.reference_pose)
+    record.x, record.y, record.theta, record.v, record.omega = state.tolist()
+    record.ref_x, record.ref_y, record.ref_theta = result.reference_pose.tolist()
     record.solved, record.success = result.solved, result.success
     record.fallback, record.status = result.fallback, result.status
     record.iterations = int(result.iterations)

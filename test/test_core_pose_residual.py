@@ -1,0 +1,45 @@
+"""The reduced form's pose residual in closed form agrees with CasADi's symbolic one."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from kideepc_ros.core.config import kinematics_rule, load_controller_settings
+from kideepc_ros.core.pose_residual import PoseResidual
+from kideepc_ros.core.problems import build_problem
+
+pytestmark: list = []  # fast tier: no ROS, no install
+
+
+@pytest.mark.parametrize("rule", ["euler", "trapezoidal"])
+@pytest.mark.parametrize("initial_velocity", ["measured", "fitted"])
+def test_value_gradient_and_hessians_match_casadi(rule, initial_velocity):
+    settings = load_controller_settings(overrides={"kinematics": rule,
+                                                   "initial_velocity": initial_velocity})
+    symbolic = build_problem(settings).lifted.nl  # (x, p_nl) -> r, as IPOPT sees it
+    horizon, rank = settings.horizon, 73
+    x = ca.SX.sym("x", 2 * horizon)
+    p = ca.SX.sym("p", symbolic.size1_in(1))
+    r = symbolic(x, p)
+    reference = ca.Function("reference", [x, p], [r, ca.jacobian(r, x),
+                                                 ca.hessian(0.5 * ca.dot(r, r), x)[0]])
+    rng = np.random.default_rng(3)
+    basis = 0.1 * rng.standard_normal((2 * horizon, rank))
+    velocities = basis @ rng.standard_normal(rank)
+    parameters = np.concatenate([[0.3, 0.1], [1.0, 2.0, 0.7],
+                                 rng.standard_normal(3 * horizon)])
+    value, jacobian, hessian = (np.asarray(v) for v in reference(velocities, parameters))
+    jacobian_z = jacobian @ basis
+
+    pose = PoseResidual(horizon, settings.sample_time, kinematics_rule(settings),
+                        np.sqrt(settings.q_weights), initial_velocity == "fitted")
+    pose.use_basis(basis)
+    residual, gradient = pose.evaluate(velocities, parameters)
+    np.testing.assert_allclose(residual, value.ravel(), atol=1e-12)
+    np.testing.assert_allclose(pose.value(velocities, parameters), value.ravel(), atol=1e-12)
+    np.testing.assert_allclose(gradient, jacobian_z.T @ value.ravel(), atol=1e-11)
+    np.testing.assert_allclose(pose.hessian(curvature=False), jacobian_z.T @ jacobian_z,
+                               atol=1e-11)
+    exact = basis.T @ hessian @ basis
+    assert np.max(np.abs(exact - jacobian_z.T @ jacobian_z)) > 1e-3  # curvature matters
+    np.testing.assert_allclose(pose.hessian(curvature=True), exact, atol=1e-11)
