@@ -263,8 +263,12 @@ class RecedingHorizonController:
             if resumed:
                 self._realign_reference(state)
             result = self._track(state)
-        result.u = np.clip(np.where(np.isfinite(result.u), result.u, 0.0),
-                           self.settings.u_min, self.settings.u_max)
+        # Two numbers: plain floats are several times cheaper than numpy's clip here.
+        result.u = np.array([min(max(value, low), high) if math.isfinite(value) else 0.0
+                             for value, low, high in zip(result.u.tolist(),
+                                                         self.settings.u_min,
+                                                         self.settings.u_max,
+                                                         strict=True)])
         self._pending = (result.u.copy(), state, trusted)
         result.work_time = time.perf_counter() - start
         return result
@@ -280,9 +284,9 @@ class RecedingHorizonController:
         exciting data (:attr:`rest_skips` counts them).
         """
         tolerance = self.settings.rest_tolerance
-        resting = bool(self.phase != COLLECTING and tolerance > 0.0
-                       and np.max(np.abs(u)) <= tolerance
-                       and np.max(np.abs(x[N_KIN:])) <= tolerance)
+        resting = (self.phase != COLLECTING and tolerance > 0.0
+                   and max(map(abs, u.tolist())) <= tolerance
+                   and max(map(abs, x[N_KIN:].tolist())) <= tolerance)
         if resting and self._last_pushed_resting:
             self.rest_skips += 1
             return

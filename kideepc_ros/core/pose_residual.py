@@ -65,6 +65,7 @@ class PoseResidual:
         index = np.arange(horizon)
         cumulative = horizon - np.maximum(index[:, None], index[None, :])  # W = L'L
         self._kernel_pattern = np.tile(cumulative.astype(float), (2, 2))
+        self._summed = sample_time * np.tril(np.ones((horizon, horizon)))
         self._scales = (sample_time * self.sqrt_q[:2]) ** 2
         self._derivatives: np.ndarray | None = None
         self._theta_jacobian: np.ndarray | None = None
@@ -92,31 +93,31 @@ class PoseResidual:
 
     def _walk(self, x: np.ndarray, p_nl: np.ndarray):
         """(residual (N, 3), speeds s, cos phi, sin phi) at velocities ``x``."""
-        horizon, ts = self.horizon, self.sample_time
-        velocities = x.reshape(horizon, N_DYN)
+        ts = self.sample_time
+        velocities = x.reshape(self.horizon, N_DYN)
         if not self.fitted_start:
             velocities = velocities.copy()
             velocities[0] = p_nl[:N_DYN]
+        if self._average is not None:
+            velocities = self._average @ velocities
+        speed, increment = velocities[:, 0], velocities[:, 1]
         pose0 = p_nl[N_DYN:N_DYN + N_KIN]
-        speed = self._averaged(velocities[:, 0])
-        increment = self._averaged(velocities[:, 1])
         theta = np.cumsum(increment)
         theta *= ts
         theta += pose0[2]  # theta_1..theta_N
-        heading = np.empty(horizon)
-        heading[0], heading[1:] = pose0[2], theta[:-1]
+        heading = np.concatenate(([pose0[2]], theta[:-1]))
         if self._shift:
             heading += self._shift * ts * increment
-        cos_h, sin_h = np.cos(heading), np.sin(heading)
-        residual = np.empty((horizon, N_KIN))
-        np.cumsum(speed * cos_h, out=residual[:, 0])
-        np.cumsum(speed * sin_h, out=residual[:, 1])
-        residual[:, :2] *= ts
+        trig = np.empty((self.horizon, 2))
+        np.cos(heading, out=trig[:, 0])
+        np.sin(heading, out=trig[:, 1])
+        residual = np.empty((self.horizon, N_KIN))
+        residual[:, :2] = self._summed @ (trig * speed[:, None])  # Ts sum_{j<k}
         residual[:, :2] += pose0[:2]
         residual[:, 2] = theta
-        residual -= p_nl[N_DYN + N_KIN:].reshape(horizon, N_KIN)
+        residual -= p_nl[N_DYN + N_KIN:].reshape(self.horizon, N_KIN)
         residual *= self.sqrt_q
-        return residual, speed, cos_h, sin_h
+        return residual, speed, trig[:, 0], trig[:, 1]
 
     def value(self, x: np.ndarray, p_nl: np.ndarray) -> np.ndarray:
         """The residual (3N,) at velocities ``x`` (2N,) for the step's ``p_nl``."""

@@ -326,7 +326,7 @@ class ReducedRtiSolver:
         rows = self._b_con_in @ step
         lower, upper = lba[self._in], uba[self._in]
         # NaN fails both comparisons, so a non-finite step is refused too.
-        if not (min(np.min(rows - lower), np.min(upper - rows)) >= -1e-9):
+        if not (min((rows - lower).min(), (upper - rows).min()) >= -1e-9):
             return None
         return step.copy()
 
@@ -369,14 +369,16 @@ class ReducedRtiSolver:
             r_lin = self._b_lin @ w - self._scaled_offset
             base = self._h_lin + regulariser
             hessian = base
-            gradient = self._b_lin.T @ r_lin + regulariser @ w
+            gradient = self._b_lin.T @ r_lin
+            gradient += regulariser @ w
             exact, r_nl = False, None
             if pose is not None:
                 exact = self.exact_hessian
                 np.matmul(self._b_nl, w, out=self._x)
                 r_nl, kinematic_gradient = pose.evaluate(self._x, lifted.p_nl)
                 gradient += kinematic_gradient
-                hessian = base + pose.hessian(curvature=exact)
+                hessian = pose.hessian(curvature=exact)
+                hessian += base
             constraint = self._b_con @ w - lifted.con_offset
             np.subtract(problem.lbg, constraint, out=lba)
             np.subtract(problem.ubg, constraint, out=uba)
@@ -385,7 +387,8 @@ class ReducedRtiSolver:
             if exact and (step is INDEFINITE or (step is None and not _definite(hessian))):
                 # The exact Hessian is not convex here: this iteration is Gauss-Newton.
                 exact = False
-                hessian = base + pose.hessian(curvature=False)
+                hessian = pose.hessian(curvature=False)
+                hessian += base
                 if step is INDEFINITE:
                     step = self._equality_step(hessian, gradient, lba, uba)
             self.exact_steps += exact
