@@ -174,19 +174,24 @@ def test_standstill_does_not_flood_the_data_window(tolerance, keeps_excitation):
     for _ in range(settings.data_length):
         plant.step(controller.step(plant.measure()).u)
     controller.set_reference(path, anchor=True)
-    results = []
-    for _ in range(600):
-        results.append(controller.step(plant.measure()))
-        plant.step(results[-1].u)
-    assert all(r.success for r in results)
-    assert np.max(np.abs(plant.state[3:])) < 1e-3  # at rest
-    # Excitation left in the window: the smallest singular value of H_{L+n}(u) (the
-    # relative rank test of pe_rank counts the ~1e-8 commands at rest as exciting).
     from kideepc_ros.core.data import hankel
 
-    smallest = np.linalg.svd(hankel(controller.data.inputs, controller.pe_order),
+    def excitation() -> float:
+        """Smallest singular value of the window's H_{L+n}(u) (the relative rank test of
+        pe_rank counts the ~1e-8 commands at rest as exciting)."""
+        return np.linalg.svd(hankel(controller.data.inputs, controller.pe_order),
                              compute_uv=False)[-1]
-    assert bool(smallest > 1e-4) is keeps_excitation, smallest  # measured ~7e-4, ~2e-6
+
+    results = []
+    for step in range(600):
+        results.append(controller.step(plant.measure()))
+        plant.step(results[-1].u)
+        if step == 150:  # 7.5 s: the path ended 2 s ago; the robot has just come to rest
+            before = excitation()
+    assert all(r.success for r in results)
+    assert np.max(np.abs(plant.state[3:])) < 1e-3  # at rest
+    # 22 s later (2.9 windows): the window keeps what it had, or is flooded with rest.
+    assert bool(excitation() > 0.5 * before) is keeps_excitation, (excitation(), before)
     assert (controller.rest_skips > 0) is keeps_excitation
 
 
@@ -223,18 +228,29 @@ def test_large_start_offset_does_not_chatter():
 
 def test_unfollowable_circle_does_not_chatter():
     # Issue 9: a 1.5 m/s circle (the robot's v <= 1): the robot stays about 1 m off the
-    # reference, where the Gauss-Newton Hessian, which drops the residual's curvature, makes
-    # u_omega jump tick after tick. Measured over 600 steps: mean |du| 0.0050 Gauss-Newton,
-    # 0.0019 exact, 0.0023 IPOPT.
+    # reference. One Gauss-Newton QP a tick made u_omega flip between its bounds (mean |du|
+    # 0.84); IPOPT on the same case: 0.0019-0.0027 over five excitation seeds (measured).
     circle = {"reference": "circle", "reference_size": [2.0, 1.0],
               "reference_period": 8.3776}
-    du = {}
-    for hessian in ("gauss_newton", "exact"):
-        settings = load_controller_settings(overrides={**circle, "rti_hessian": hessian})
-        metrics = summarize(run_closed_loop(settings, load_sim_settings(), 250))
-        assert metrics["solver_failures"] == 0
-        du[hessian] = metrics["mean_abs_du"]
-    assert du["exact"] < 0.6 * du["gauss_newton"], du
+    trace = run_closed_loop(load_controller_settings(overrides=circle), load_sim_settings(),
+                            250)
+    metrics = summarize(trace)
+    assert metrics["solver_failures"] == 0
+    assert metrics["mean_abs_du"] < 0.005, metrics["mean_abs_du"]  # measured 0.0008-0.002
+    assert np.all(np.abs(trace.inputs) <= 1.0)
+
+
+def test_closed_loop_does_not_amplify_rounding():
+    # A change of the data at the 1e-13 level (what another BLAS kernel or build gives)
+    # moved the inputs by up to 0.07 while the data window's metric had directions at
+    # 1e-14 of its largest eigenvalue; with its ridge (HankelBasis.METRIC_RIDGE) and the
+    # shifted-prediction warm start by 2e-3 at most (measured over 1000 steps).
+    runs = [run_closed_loop(load_controller_settings(
+                overrides={"excitation_amplitude": [0.35 * (1.0 + change), 0.8]}),
+                load_sim_settings(), 600) for change in (0.0, 1e-13)]
+    assert np.max(np.abs(runs[0].inputs - runs[1].inputs)) < 0.01
+    errors = [summarize(run)["mean_error_m"] for run in runs]
+    assert abs(errors[1] / errors[0] - 1.0) < 0.01, errors
 
 
 def test_reference_with_a_stop_longer_than_the_data_window():
@@ -243,9 +259,13 @@ def test_reference_with_a_stop_longer_than_the_data_window():
     settings = load_controller_settings(overrides={"reference_stop": [10.0, 15.0]})
     trace = run_closed_loop(settings, load_sim_settings(), 1000)
     tracked = trace.tracking()
+    since = tracked.time - tracked.time[0]
     error = np.hypot(*(tracked.state[:, :2] - tracked.reference[:, :2]).T)
-    moving_again = tracked.time - tracked.time[0] > 10.0 + 15.0 + 6.0
     assert summarize(trace)["solver_failures"] == 0
-    assert error.mean() < 0.01 and error[moving_again].max() < 0.01  # measured 0.003, 0.006
-    assert trace.window_excitation["persistently_exciting"]
-    assert trace.window_excitation["rest_skips"] > 200  # the stop's repeats kept out
+    # measured 0.003 m mean, 0.006 m max once moving again
+    assert error.mean() < 0.01 and error[since > 10.0 + 15.0 + 6.0].max() < 0.01
+    # The window keeps the excitation it had when the stop began: the stop's repeats of
+    # rest are kept out of it.
+    ranks = np.array([r.pe_rank for r in trace.records if r.tracking_step >= 0])
+    assert ranks[np.searchsorted(since, 27.5)] >= ranks[np.searchsorted(since, 9.5)] - 2
+    assert trace.window_excitation["rest_skips"] > 200

@@ -99,10 +99,12 @@ def test_hankel_basis_follows_the_sliding_window_incrementally():
     d = basis.matrix(window.inputs, window.states)
     assert d.shape == (4 * 8 + 1, 60 - 8 + 1)
     np.testing.assert_allclose(basis.gram, d @ d.T, atol=1e-9)
-    np.testing.assert_allclose(basis.cross, d[:, 1:] @ d[:, :-1].T, atol=1e-9)
-    # The basis is held; the metric is (B' G B)^-1 of the current data.
+    # The basis is held; the metric is (B' G B + eps I)^-1 of the current data, eps the
+    # ridge fixed when the basis was set (METRIC_RIDGE times its largest eigenvalue then).
     np.testing.assert_array_equal(basis.basis, first)
-    np.testing.assert_allclose(basis.metric_inverse,
-                               np.linalg.inv(first.T @ d @ d.T @ first), rtol=1e-6,
-                               atol=1e-9)
+    ridge = basis.METRIC_RIDGE * max(basis.eigenvalues[0], 1.0)
+    np.testing.assert_allclose(
+        basis.metric_inverse,
+        np.linalg.inv(first.T @ d @ d.T @ first + ridge * np.eye(first.shape[1])),
+        rtol=1e-6, atol=1e-9)
     assert basis.rebuilds == 1

@@ -171,23 +171,23 @@ class HankelBasis:
 
     Column j of D stacks ``inputs[j : j + u_depth]``, ``states[j : j + x_depth, x_columns]``
     (both sample-major, as :func:`hankel`) and a 1 (the affine row of (3f)); D has
-    ``T - max(u_depth, x_depth) + 1`` columns. Only its Gram matrix ``G = D D'`` and its
-    cross-Gram ``C = sum_j d_{j+1} d_j'`` (rows x rows) are stored, never D. When the window
-    slides by one sample, G gains the new last column's outer product and loses the dropped
-    first column's, C likewise: O(rows^2) whatever T (applied lazily, in one matrix product
-    when G is next needed).
+    ``T - max(u_depth, x_depth) + 1`` columns. Only its Gram matrix ``G = D D'`` (rows x
+    rows) is stored, never D. When the window slides by one sample, G gains the new last
+    column's outer product and loses the dropped first column's: O(rows^2) whatever T
+    (applied lazily, in one matrix product when G is next needed).
 
     The basis ``B`` (rows x rank, orthonormal) is the leading eigenvectors of ``G``,
     computed when it is first built and then every ``refresh`` slides (an
     eigendecomposition, O(rows^3)), gated by ``gap``; with ``track`` a subspace-iteration
     step follows G on every other slide. Between basis changes only the metric
     ``M = B' G B`` follows the data, as ``M^-1`` by two Sherman-Morrison updates a slide
-    (O(rank^2)), and ``B' C B`` likewise. With ``g = B z``::
+    (O(rank^2)). With ``g = B z``::
 
         min ||alpha||^2  s.t.  B' D alpha = z    equals    z' M^-1 z,
 
     so ``z' M^-1 z`` is the exact min-norm ``||alpha||^2`` of the projected predictor for any
-    orthonormal B, and the usual ``g' (D D')^+ g`` when B spans the range of D.
+    orthonormal B, and the usual ``g' (D D')^+ g`` when B spans the range of D (here with a
+    small ridge on M, see :data:`METRIC_RIDGE`).
 
     Args:
         u_depth: block rows of the input Hankel.
@@ -238,18 +238,13 @@ class HankelBasis:
         """Incremented whenever ``basis`` changes."""
         self.rebuilds = 0
         self.metric_resets = 0
+        self._ridge = self.METRIC_RIDGE  # set with the basis (see METRIC_RIDGE)
         self._gram: np.ndarray | None = None
-        self._cross: np.ndarray | None = None
         self._pending: list[tuple[np.ndarray, ...]] = []
-        self._cross_r: np.ndarray | None = None
-        self._b_last: np.ndarray | None = None
         self._count: int | None = None
         self._first: np.ndarray | None = None
-        self._last: np.ndarray | None = None
         self._since_refresh = 0
-        self._three_columns: np.ndarray | None = None  # _slide's work arrays
-        self._rank_two_left = np.zeros((rank, 2))
-        self._rank_two_right = np.zeros((2, rank))
+        self._two_columns: np.ndarray | None = None  # _slide's work arrays
         self._two_by_two = np.zeros((2, 2))
 
     # ------------------------------------------------------------------------- data
@@ -268,9 +263,8 @@ class HankelBasis:
     def _materialise(self) -> None:
         if not self._pending:
             return
-        new, old, second, last = (np.array(c).T for c in zip(*self._pending, strict=True))
+        new, old = (np.array(c).T for c in zip(*self._pending, strict=True))
         self._gram += new @ new.T - old @ old.T
-        self._cross += new @ last.T - second @ old.T
         self._pending.clear()
 
     @property
@@ -278,12 +272,6 @@ class HankelBasis:
         """``G = D D'`` of the current window."""
         self._materialise()
         return self._gram
-
-    @property
-    def cross(self) -> np.ndarray:
-        """``C = sum_j d_{j+1} d_j'`` over consecutive columns of the current window."""
-        self._materialise()
-        return self._cross
 
     # ----------------------------------------------------------------------- update
     def update(self, inputs: np.ndarray, states: np.ndarray, count: int | None,
@@ -299,9 +287,11 @@ class HankelBasis:
 
         Returns:
             (the basis changed, ``warm`` carried over to the current data). After a slide
-            it is the full form's warm start: the previous min-norm
-            ``alpha = D' B M^-1 z`` applied to the slid Hankel, ``g = D_new alpha``,
-            projected on the basis; after a basis change without a slide, ``B' B_old z``.
+            it is the previous prediction ``g = B z`` one sample on (every block of samples
+            moved up by one, its last held; the usual MPC shift), projected on the basis;
+            after a basis change without a slide, ``B' B_old z``. (The full form's
+            ``H_{t+1} alpha`` needed ``M^-1`` of directions the data hardly excites, whose
+            rounding it amplified.)
         """
         if count is not None and count == self._count:
             return False, warm
@@ -354,39 +344,27 @@ class HankelBasis:
     def _slide(self, new: np.ndarray, second: np.ndarray,
                warm: np.ndarray | None) -> tuple[bool, np.ndarray | None]:
         """D loses its first column and gains ``new``; ``second`` is its new first."""
-        old, last = self._first, self._last
-        self._first, self._last = second, new
+        old = self._first
+        self._first = second
         self._since_refresh += 1
         refresh = bool(self.refresh) and self._since_refresh >= self.refresh
         if refresh or self.track:
             # The basis may change: carry the warm start in the rows of g.
-            shifted = None
-            if warm is not None:
-                y = self.basis @ (self.metric_inverse @ warm)
-                shifted = self.cross @ y + new * float(last @ y)
-            self._pending.append((new, old, second, last))
+            shifted = None if warm is None else self._shifted(self.basis @ warm)
+            self._pending.append((new, old))
             self._materialise()
             changed = self._diagonalise(gated=True) if refresh else self._track()
             if not changed:
                 self._recompute_metric()
             return changed, None if shifted is None else self.basis.T @ shifted
-        # b_new, b_old, b_second = B' [new, old, second], in one product.
-        stacked = self._three_columns
-        stacked[0], stacked[1], stacked[2] = new, old, second
-        projected = stacked @ self.basis  # rows: b_new, b_old, b_second
-        b_new = projected[0]
+        # b_new, b_old = B' [new, old], in one product.
+        stacked = self._two_columns
+        stacked[0], stacked[1] = new, old
+        projected = stacked @ self.basis  # rows: b_new, b_old
         minv = self.metric_inverse
         if warm is not None:
-            y = minv @ warm
-            warm = self._cross_r @ y + b_new * float(self._b_last @ y)
-        # B'CB gains b_new b_last' and loses b_second b_old'.
-        left, right = self._rank_two_left, self._rank_two_right
-        left[:, 0], right[0] = b_new, self._b_last
-        np.negative(projected[2], out=left[:, 1])
-        right[1] = projected[1]
-        self._cross_r += left @ right
-        self._b_last = b_new.copy()
-        self._pending.append((new, old, second, last))
+            warm = self._shifted(self.basis @ warm) @ self.basis
+        self._pending.append((new, old))
         if len(self._pending) >= self._MAX_PENDING:
             self._materialise()
         # Woodbury for M + b_new b_new' - b_old b_old': one rank-2 update of M^-1.
@@ -407,13 +385,24 @@ class HankelBasis:
         minv -= (mu @ inverse) @ mu.T
         return False, warm
 
+    def _shifted(self, g: np.ndarray) -> np.ndarray:
+        """The prediction ``g`` (rows of D) one sample later: every block of samples moves
+        up by one, its last sample held; the affine 1 stays."""
+        shifted = g.copy()
+        n_x = self.x_columns.size
+        n_u = (g.size - 1 - self.x_depth * n_x) // self.u_depth
+        for start, depth, width in ((0, self.u_depth, n_u),
+                                    (self.u_depth * n_u, self.x_depth, n_x)):
+            block = shifted[start:start + depth * width]
+            block[:-width] = g[start + width:start + depth * width]
+        return shifted
+
     def _rebuild(self, d: np.ndarray) -> bool:
         self.rows = d.shape[0]
-        self._three_columns = np.zeros((3, self.rows))
+        self._two_columns = np.zeros((2, self.rows))
         self._gram = d @ d.T
-        self._cross = d[:, 1:] @ d[:, :-1].T
         self._pending.clear()
-        self._first, self._last = d[:, 0].copy(), d[:, -1].copy()
+        self._first = d[:, 0].copy()
         self.rebuilds += 1
         if self.basis is not None and self.basis.shape[0] == self.rows:
             # Keep the basis (a warm start expressed in it stays valid); only the metric
@@ -424,10 +413,22 @@ class HankelBasis:
         return True
 
     # ------------------------------------------------------------------------ basis
+    METRIC_RIDGE = 1e-8
+    """``M`` is kept as ``B' G B + eps I`` with ``eps`` this times its largest eigenvalue at
+    the last basis change. Noise-free closed-loop data leaves a direction of the basis
+    unexcited (eigenvalues of ``B' G B`` down to 1e-14 of the largest, measured), whose
+    eigenvectors the rounding decides: without the ridge the rank-2 downdates lost
+    definiteness on 3 % of the slides, and a 1e-13 change of the data moved the inputs by
+    up to 0.07. The ridge makes the penalty on those directions the same, ``lambda_alpha /
+    eps``, whichever they are, and is the same matrix whether updated or recomputed. 1e-8
+    (measured: 1e-13 changes then move the inputs by at most 2e-3 and the mean error by
+    under 0.5 %); 1e-7 already let the 1.5 m/s circle chatter (a penalty too weak to keep
+    out directions the data does not support)."""
+
     def _set_basis(self, basis: np.ndarray, eigenvalues: np.ndarray) -> None:
         self.eigenvalues = eigenvalues
-        floor = max(eigenvalues[0], 1.0) * 1e-12
-        metric_inverse = np.diag(1.0 / np.maximum(eigenvalues, floor))
+        self._ridge = self.METRIC_RIDGE * max(float(eigenvalues[0]), 1.0)
+        metric_inverse = np.diag(1.0 / (np.maximum(eigenvalues, 0.0) + self._ridge))
         if self.pinned_rows is not None and self.pinned_rows.size:
             # Rotate within the span so that only the first k coordinates reach the pinned
             # rows: B[pinned] Q = [R', 0]. The span, and so the problem, is unchanged.
@@ -436,12 +437,7 @@ class HankelBasis:
             metric_inverse = q.T @ metric_inverse @ q
         self.basis = np.ascontiguousarray(basis)
         self.metric_inverse = metric_inverse
-        self._basis_moved()
         self.version += 1
-
-    def _basis_moved(self) -> None:
-        self._cross_r = self.basis.T @ self.cross @ self.basis
-        self._b_last = self.basis.T @ self._last
 
     def _diagonalise(self, gated: bool = False) -> bool:
         """Take the leading eigenvectors of G as the basis; returns True if it did.
@@ -502,8 +498,6 @@ class HankelBasis:
         return True
 
     def _recompute_metric(self) -> None:
-        """``M^-1 = (B' G B)^-1`` from scratch, eigenvalues floored as in a refresh."""
+        """``M^-1 = (B' G B + eps I)^-1`` from scratch (see :data:`METRIC_RIDGE`)."""
         values, vectors = np.linalg.eigh(self.basis.T @ self.gram @ self.basis)
-        floor = max(values[-1], 1.0) * 1e-12
-        self.metric_inverse = (vectors / np.maximum(values, floor)) @ vectors.T
-        self._basis_moved()
+        self.metric_inverse = (vectors / (np.maximum(values, 0.0) + self._ridge)) @ vectors.T
