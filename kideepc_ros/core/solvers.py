@@ -239,14 +239,13 @@ class ReducedRtiSolver:
     BLAS instead of an expanded CasADi graph: with ``g = B z`` the Jacobian of the affine
     residual rows is ``W_lin B[lin_rows]`` and that of the constraints ``B[con_rows]``, both
     fixed until the basis is refreshed, so their Hessian ``B_lin' B_lin`` is formed once per
-    refresh. Each iteration evaluates only the kinematic residual (3d) ``r(x)`` of the
-    velocities ``x = B[nl_rows] z`` with its Jacobian ``J`` and curvature (a small CasADi
-    Function), and forms its Hessian in x (2N x 2N), then ``B[nl_rows]' H_x B[nl_rows]``.
-    Nothing here depends on T.
+    refresh. Each iteration evaluates only the kinematic residual (3d) of the velocities
+    ``x = B[nl_rows] z``, with its gradient and Hessian in z in closed form
+    (:class:`~kideepc_ros.core.pose_residual.PoseResidual`). Nothing here depends on T.
 
-    ``hessian``: ``exact`` takes ``H_x = J'J + sum_i r_i Hess(r_i)``, the true Hessian of
+    ``hessian``: ``exact`` takes ``J'J + sum_i r_i Hess(r_i)``, the true Hessian of
     ``1/2 ||r||^2``, whenever the QP's Hessian is then positive definite, else the
-    Gauss-Newton ``H_x = J'J``. Gauss-Newton drops the curvature term, which is only small
+    Gauss-Newton ``J'J``. Gauss-Newton drops the curvature term, which is only small
     when the residual is (near the reference); far from it (a reference the robot cannot
     follow) its steps overshoot and the input chatters, while SQP with the exact Hessian
     converges as IPOPT does (Nocedal & Wright, Numerical Optimization, 2nd ed., Sec. 10.3
