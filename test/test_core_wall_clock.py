@@ -33,6 +33,20 @@ def test_loaded_timing_tracks_like_an_idle_one(seed):
     assert loaded.records[-1].off_grid < 0.02 * len(loaded.records)
 
 
+def test_the_nmpc_bound_models_the_continuous_robot_on_the_wall_clock():
+    # The wall-clock robot moves continuously (exact lags, integrated pose). With the
+    # paper's Euler model the NMPC, meant as the bound, tracked at 0.0039 m in this replay
+    # against 0.0031 m lock-stepped; with the exact lags and trapezoidal poses at 0.0031 m.
+    errors = {}
+    for rule in ("euler", "trapezoidal"):
+        settings = ControllerSettings(method="nmpc", kinematics=rule)
+        trace = run_wall_clock(settings, SimSettings(), STEPS, LOADED)
+        assert summarize(trace, STEPS)["solver_failures"] == 0
+        errors[rule] = summarize(trace, STEPS)["mean_error_m"]
+    assert errors["trapezoidal"] < 0.9 * errors["euler"], errors
+    assert errors["trapezoidal"] < 0.0036, errors
+
+
 def test_the_timing_model_is_deterministic():
     runs = [run_wall_clock(ControllerSettings(method="nmpc"), SimSettings(), 100, LOADED)
             for _ in range(2)]

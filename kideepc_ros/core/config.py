@@ -91,9 +91,10 @@ class ControllerSettings:
     kinematics: str = _spec("auto", "-", "KiDeePC's pose propagation (3d): euler (the paper's, "
                             "exact for its Euler-stepped plant), trapezoidal (mean velocity "
                             "over each step: second order for a robot that moves "
-                            "continuously), auto: euler on the sim clock, trapezoidal on the "
-                            "wall clock (ours: the wall-clock loop tracked at 0.0043 m with "
-                            "euler, 0.0030 m with trapezoidal, offline replay)",
+                            "continuously; the NMPC then also solves its lags exactly), "
+                            "auto: euler on the sim clock, trapezoidal on the wall clock "
+                            "(ours: the wall-clock loop tracked at 0.0043 m with euler, "
+                            "0.0030 m with trapezoidal, offline replay)",
                             choices=("auto", "euler", "trapezoidal"))
     initial_velocity: str = _spec("measured", "-", "reduced KiDeePC: x_dyn at k = 0 in the "
                                   "kinematics (3d): measured (3b), or fitted: the prediction "

@@ -573,6 +573,9 @@ def build_nmpc(settings: ControllerSettings) -> Problem:
     """Model-based NMPC with the true plant model: the bound no data-driven method beats.
 
     Decision ``w = u_0..u_{N-1}`` (2N, single shooting), same cost (3a) and bounds (3g).
+    The model follows ``kinematics``: ``euler`` is the paper's Euler-stepped plant (the sim
+    clock); ``trapezoidal`` (the wall clock, where the robot moves continuously) takes the
+    velocity lags' exact solution over each sample and the poses by the trapezoidal rule.
     """
     horizon = settings.horizon
     sqrt_q, sqrt_r = _weights(settings)
@@ -583,10 +586,23 @@ def build_nmpc(settings: ControllerSettings) -> Problem:
     p_x0 = ca.MX.sym("x0", N_STATE)
     p_ref = ca.MX.sym("ref", N_KIN, horizon)
     p = ca.vertcat(p_x0, ca.vec(p_ref))
-    states = [p_x0]
-    for k in range(horizon):
-        states.append(model.step(states[-1], u_seq[:, k]))
-    trajectory = ca.horzcat(*states)  # (5, N + 1), k = 0..N
+    if kinematics_rule(settings) == "euler":  # the paper's Euler-stepped plant, exactly
+        states = [p_x0]
+        for k in range(horizon):
+            states.append(model.step(states[-1], u_seq[:, k]))
+        trajectory = ca.horzcat(*states)  # (5, N + 1), k = 0..N
+    else:
+        # A robot that moves continuously (the wall clock): the lags solved exactly over
+        # each held command, the poses by the same second-order rule as KiDeePC's (3d).
+        decay = ca.DM([np.exp(-settings.sample_time / settings.model_tau_v),
+                       np.exp(-settings.sample_time / settings.model_tau_omega)])
+        velocities = [p_x0[N_KIN:]]
+        for k in range(horizon):
+            velocities.append(u_seq[:, k] + decay * (velocities[-1] - u_seq[:, k]))
+        x_dyn = ca.horzcat(*velocities)  # (2, N + 1)
+        poses = rollout_kinematics(p_x0[:N_KIN], x_dyn, settings.sample_time,
+                                   "trapezoidal")[:, :horizon]
+        trajectory = ca.vertcat(ca.horzcat(p_x0[:N_KIN], poses), x_dyn)
     poses = trajectory[:N_KIN, 1:]
     residual = ca.vertcat(ca.vec(ca.diag(sqrt_q) @ (poses - p_ref)),
                           ca.vec(ca.diag(sqrt_r) @ u_seq))
