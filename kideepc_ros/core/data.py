@@ -348,9 +348,9 @@ class HankelBasis:
         self._first = second
         self._since_refresh += 1
         refresh = bool(self.refresh) and self._since_refresh >= self.refresh
+        # The warm start one sample on, in the rows of g (the basis may change below).
+        shifted = None if warm is None else self._shifted(self.basis @ warm)
         if refresh or self.track:
-            # The basis may change: carry the warm start in the rows of g.
-            shifted = None if warm is None else self._shifted(self.basis @ warm)
             self._pending.append((new, old))
             self._materialise()
             changed = self._diagonalise(gated=True) if refresh else self._track()
@@ -362,15 +362,13 @@ class HankelBasis:
         stacked[0], stacked[1] = new, old
         projected = stacked @ self.basis  # rows: b_new, b_old
         minv = self.metric_inverse
-        if warm is not None:
-            warm = self._shifted(self.basis @ warm) @ self.basis
+        warm = None if shifted is None else shifted @ self.basis
         self._pending.append((new, old))
         if len(self._pending) >= self._MAX_PENDING:
             self._materialise()
         # Woodbury for M + b_new b_new' - b_old b_old': one rank-2 update of M^-1.
-        u = projected[:2]  # rows b_new, b_old
-        mu = minv @ u.T
-        capacitance = u @ mu
+        mu = minv @ projected.T
+        capacitance = projected @ mu
         c00, c01, c11 = capacitance[0, 0] + 1.0, capacitance[0, 1], capacitance[1, 1] - 1.0
         determinant = c00 * c11 - c01 * c01
         # M' stays positive definite iff 1 + b_new' M^-1 b_new > 0 (always) and the
@@ -421,9 +419,9 @@ class HankelBasis:
     definiteness on 3 % of the slides, and a 1e-13 change of the data moved the inputs by
     up to 0.07. The ridge makes the penalty on those directions the same, ``lambda_alpha /
     eps``, whichever they are, and is the same matrix whether updated or recomputed. 1e-8
-    (measured: 1e-13 changes then move the inputs by at most 2e-3 and the mean error by
-    under 0.5 %); 1e-7 already let the 1.5 m/s circle chatter (a penalty too weak to keep
-    out directions the data does not support)."""
+    (measured, with the shifted warm start: 1e-13 changes then move the inputs by at most
+    3e-4 and the mean error by under 0.5 %); 1e-7 already let the 1.5 m/s circle chatter (a
+    penalty too weak to keep out directions the data does not support)."""
 
     def _set_basis(self, basis: np.ndarray, eigenvalues: np.ndarray) -> None:
         self.eigenvalues = eigenvalues

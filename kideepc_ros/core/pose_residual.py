@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-N_DYN, N_KIN = 2, 3
+from .model import N_DYN, N_KIN
 
 
 class PoseResidual:
@@ -136,16 +136,17 @@ class PoseResidual:
         along[: self.horizon, 0], along[: self.horizon, 1] = cos_h, sin_h
         np.multiply(-speed, sin_h, out=along[self.horizon:, 0])
         np.multiply(speed, cos_h, out=along[self.horizon:, 1])
+        forward = cos_h * later_x + sin_h * later_y  # later residuals along the heading
         mixed = cos_h * later_y - sin_h * later_x  # weight of d2/(ds dphi)
-        weights = np.concatenate([cos_h * later_x + sin_h * later_y, speed * mixed])
+        weights = np.concatenate([forward, speed * mixed])
         gradient = self._derivatives_t @ weights + self._theta_jacobian.T @ residual[:, 2]
-        self._state = (speed, cos_h, sin_h, later_x, later_y, along, mixed)
+        self._state = (speed, along, forward, mixed)
         return residual.ravel(), gradient
 
     def hessian(self, curvature: bool = True) -> np.ndarray:
         """At the point of the last :meth:`evaluate`: ``(J B)'(J B)`` plus, with
         ``curvature``, ``B' (sum_i r_i Hess_x(r_i)) B`` (r, r)."""
-        speed, cos_h, sin_h, later_x, later_y, along, mixed = self._state
+        speed, along, forward, mixed = self._state
         kernel, n = self._kernel, self.horizon
         np.multiply((along * self._scales) @ along.T, self._kernel_pattern, out=kernel)
         if curvature:
@@ -153,5 +154,5 @@ class PoseResidual:
             flat, stride = kernel.reshape(-1), 2 * n + 1
             flat[n: 2 * n * n: stride] += mixed
             flat[2 * n * n:: stride] += mixed
-            flat[2 * n * n + n:: stride] -= speed * (cos_h * later_x + sin_h * later_y)
+            flat[2 * n * n + n:: stride] -= speed * forward
         return self._derivatives_t @ (kernel @ self._derivatives) + self._theta_hessian

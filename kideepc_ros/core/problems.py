@@ -176,8 +176,8 @@ class Problem:
     def warm_start(self, w: np.ndarray) -> np.ndarray:
         """The next step's warm start from this step's solution ``w``: the input sequence
         shifted one step (NMPC); ``w`` itself for the Hankel forms, whose window shifts the
-        prediction (H_{t+1} alpha = rows 1.. of H_t alpha; reduced form: at the next
-        :meth:`parameters_and_start`)."""
+        prediction (full form: H_{t+1} alpha = rows 1.. of H_t alpha; reduced form: the
+        basis shifts ``B z`` by one sample at the next :meth:`parameters_and_start`)."""
         if self.shift_decision:
             return np.concatenate([w[N_INPUT:], w[-N_INPUT:]])
         return w

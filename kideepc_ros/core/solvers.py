@@ -359,6 +359,7 @@ class ReducedRtiSolver:
         problem = self.problem
         np.multiply(lifted.lin_weights, lifted.lin_offset, out=self._scaled_offset)
         regulariser = lifted.lambda_alpha * lifted.basis.metric_inverse
+        base = self._h_lin + regulariser  # the Hessian of the affine rows and ||alpha||^2
         h_in, g_in = qp.inputs[self._qp_in["h"]], qp.inputs[self._qp_in["g"]]
         lba, uba = qp.inputs[self._qp_in["lba"]], qp.inputs[self._qp_in["uba"]]
         elapsed = qp_elapsed = 0.0
@@ -366,7 +367,6 @@ class ReducedRtiSolver:
         for _ in range(iterations):
             start = time.perf_counter()
             r_lin = self._b_lin @ w - self._scaled_offset
-            base = self._h_lin + regulariser
             hessian = base
             gradient = self._b_lin.T @ r_lin
             gradient += regulariser @ w
