@@ -23,6 +23,7 @@ setup(
         "casadi>=3.6",
         "numpy",
         "scipy",
+        "numba",
         "pyyaml",
         "mcap",
         "mcap-ros2-support",

@@ -9,28 +9,29 @@ with the speed ``s``, the heading increment ``h`` and the heading ``phi`` affine
 velocities ``x_dyn`` (Euler: ``s_j = v_j``, ``h_j = omega_j``, ``phi_j = theta_j``;
 trapezoidal: means of consecutive velocities and the mid-step heading). The velocities are
 rows of ``g = B z``, so for a basis the derivatives ``S = [ds; dphi]`` (2N x r) of ``s`` and
-``phi`` in ``z`` are constant. The Gauss-Newton Hessian of the position residuals and their
-curvature ``sum_i r_i Hess(r_i)`` are then ``S' K S`` with a 2N x 2N kernel ``K`` formed
-elementwise each step:
+``phi`` in ``z`` are constant. The Jacobian of the positions in z is then a running sum over
+the steps,
 
-    K = q_x Ts^2 (W2 .* a a') + q_y Ts^2 (W2 .* b b') + [[0, diag(m)], [diag(m), diag(n)]],
+    J_x[k] = Ts sqrt(q_x) sum_{j<k} (cos phi_j ds_j - s_j sin phi_j dphi_j)   (J_y alike),
 
-``a = [cos phi; -s sin phi]``, ``b = [sin phi; s cos phi]``, ``W2 = [[W, W], [W, W]]`` with
-``W_ij = N - max(i, j)`` (the cumulative sums), ``m``, ``n`` the second derivatives weighted
-by the later poses' residuals; the heading residual is affine (its ``J'J`` is fixed).
+its Gauss-Newton Hessian ``J'J`` one product, and the curvature
+``sum_i r_i Hess(r_i)`` is ``dphi' M + M' dphi`` with the rows
+``M_j = m_j ds_j - s_j f_j dphi_j / 2``, ``f``, ``m`` the later poses' residuals along and
+across the heading. The heading residual is affine (its ``J'J`` is fixed per basis).
 
 Why by hand: CasADi would form the dense 3N x 2N Jacobian and 2N x 2N Hessian in the
 velocities (a VM evaluation about as long as the rest of the step), then ``J'J`` and two
-products with the basis; this takes one product less and no Jacobian at all (measured about
-twice as fast). CasADi still defines the same residual symbolically (IPOPT, the plan, the
-full form), and the tests check that both agree.
+products with the basis; this forms no Jacobian in the velocities at all. The recursions
+are compiled (:mod:`~kideepc_ros.core.pose_kernel`). CasADi still defines the same residual
+symbolically (IPOPT, the plan, the full form), and the tests check that both agree.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .model import N_DYN, N_KIN
+from . import pose_kernel
+from .model import N_KIN
 
 
 class PoseResidual:
@@ -62,16 +63,10 @@ class PoseResidual:
             following = np.minimum(np.arange(horizon) + 1, horizon - 1)
             self._average = 0.5 * (np.eye(horizon) + np.eye(horizon)[following])
             self._shift = 0.5
-        index = np.arange(horizon)
-        cumulative = horizon - np.maximum(index[:, None], index[None, :])  # W = L'L
-        self._kernel_pattern = np.tile(cumulative.astype(float), (2, 2))
-        self._summed = sample_time * np.tril(np.ones((horizon, horizon)))
-        self._scales = (sample_time * self.sqrt_q[:2]) ** 2
-        self._derivatives: np.ndarray | None = None
-        self._theta_jacobian: np.ndarray | None = None
+        self._residual = np.zeros(N_KIN * horizon)
+        self._speed, self._cos, self._sin = (np.zeros(horizon) for _ in range(3))
         self._theta_hessian: np.ndarray | None = None
-        self._kernel = np.zeros((2 * horizon, 2 * horizon))
-        self._state: tuple | None = None
+        pose_kernel.warm_up()
 
     def _averaged(self, values: np.ndarray) -> np.ndarray:
         return values if self._average is None else self._average @ values
@@ -86,73 +81,43 @@ class PoseResidual:
         d_theta = ts * np.cumsum(d_increment, axis=0)  # theta_1..theta_N
         d_heading = np.vstack([np.zeros((1, d_v.shape[1])), d_theta[:-1]])
         d_heading += self._shift * ts * d_increment  # phi_0..phi_{N-1}
-        self._derivatives = np.vstack([self._averaged(d_v), d_heading])  # S = [ds; dphi]
-        self._derivatives_t = np.ascontiguousarray(self._derivatives.T)
-        self._theta_jacobian = self.sqrt_q[2] * d_theta
+        self._d_speed = np.ascontiguousarray(self._averaged(d_v))
+        self._d_heading = np.ascontiguousarray(d_heading)
+        self._theta_jacobian = np.ascontiguousarray(self.sqrt_q[2] * d_theta)
         self._theta_hessian = self._theta_jacobian.T @ self._theta_jacobian
+        rank = b_nl.shape[1]
+        self._jacobian = np.zeros((2 * self.horizon, rank))
+        self._curvature_rows = np.zeros((self.horizon, rank))
+        self._gradient = np.zeros(rank)
+        self._no_curvature = np.zeros((rank, rank))
 
-    def _walk(self, x: np.ndarray, p_nl: np.ndarray):
-        """(residual (N, 3), speeds s, cos phi, sin phi) at velocities ``x``."""
-        ts = self.sample_time
-        velocities = x.reshape(self.horizon, N_DYN)
-        if not self.fitted_start:
-            velocities = velocities.copy()
-            velocities[0] = p_nl[:N_DYN]
-        if self._average is not None:
-            velocities = self._average @ velocities
-        speed, increment = velocities[:, 0], velocities[:, 1]
-        pose0 = p_nl[N_DYN:N_DYN + N_KIN]
-        theta = np.cumsum(increment)
-        theta *= ts
-        theta += pose0[2]  # theta_1..theta_N
-        heading = np.concatenate(([pose0[2]], theta[:-1]))
-        if self._shift:
-            heading += self._shift * ts * increment
-        trig = np.empty((self.horizon, 2))
-        np.cos(heading, out=trig[:, 0])
-        np.sin(heading, out=trig[:, 1])
-        residual = np.empty((self.horizon, N_KIN))
-        residual[:, :2] = self._summed @ (trig * speed[:, None])  # Ts sum_{j<k}
-        residual[:, :2] += pose0[:2]
-        residual[:, 2] = theta
-        residual -= p_nl[N_DYN + N_KIN:].reshape(self.horizon, N_KIN)
-        residual *= self.sqrt_q
-        return residual, speed, trig[:, 0], trig[:, 1]
+    def _walk(self, x: np.ndarray, p_nl: np.ndarray) -> np.ndarray:
+        """The residual (3N,) at velocities ``x``; speeds and headings kept for the
+        derivatives."""
+        residual = self._residual
+        pose_kernel.walk(x, p_nl, self.sample_time, self.sqrt_q, self.fitted_start,
+                         self._shift, residual, self._speed, self._cos, self._sin)
+        return residual
 
     def value(self, x: np.ndarray, p_nl: np.ndarray) -> np.ndarray:
         """The residual (3N,) at velocities ``x`` (2N,) for the step's ``p_nl``."""
-        return self._walk(x, p_nl)[0].ravel()
+        return self._walk(x, p_nl).copy()
 
     def evaluate(self, x: np.ndarray, p_nl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The residual (3N,) and the gradient ``(J B)' r`` (r,) at velocities
-        ``x = B[nl_rows] z``; :meth:`hessian` then gives the Hessian there."""
-        ts, sqrt_q = self.sample_time, self.sqrt_q
-        residual, speed, cos_h, sin_h = self._walk(x, p_nl)
-        # Sums over the later poses k > j of r_k sqrt(q) Ts: the weights of step j.
-        later_x = np.cumsum(residual[::-1, 0])[::-1] * (ts * sqrt_q[0])
-        later_y = np.cumsum(residual[::-1, 1])[::-1] * (ts * sqrt_q[1])
-        # The rows of d(s cos phi) and d(s sin phi) in [s; phi], as columns.
-        along = np.empty((2 * self.horizon, 2))
-        along[: self.horizon, 0], along[: self.horizon, 1] = cos_h, sin_h
-        np.multiply(-speed, sin_h, out=along[self.horizon:, 0])
-        np.multiply(speed, cos_h, out=along[self.horizon:, 1])
-        forward = cos_h * later_x + sin_h * later_y  # later residuals along the heading
-        mixed = cos_h * later_y - sin_h * later_x  # weight of d2/(ds dphi)
-        weights = np.concatenate([forward, speed * mixed])
-        gradient = self._derivatives_t @ weights + self._theta_jacobian.T @ residual[:, 2]
-        self._state = (speed, along, forward, mixed)
-        return residual.ravel(), gradient
+        ``x = B[nl_rows] z``; :meth:`hessian` then gives the Hessian there. Both arrays are
+        overwritten by the next call."""
+        residual = self._walk(x, p_nl)
+        pose_kernel.gradient_terms(residual, self._speed, self._cos, self._sin,
+                                   self.sample_time, self.sqrt_q, self._d_speed,
+                                   self._d_heading, self._theta_jacobian, self._jacobian,
+                                   self._curvature_rows, self._gradient)
+        return residual, self._gradient
 
     def hessian(self, curvature: bool = True) -> np.ndarray:
         """At the point of the last :meth:`evaluate`: ``(J B)'(J B)`` plus, with
-        ``curvature``, ``B' (sum_i r_i Hess_x(r_i)) B`` (r, r)."""
-        speed, along, forward, mixed = self._state
-        kernel, n = self._kernel, self.horizon
-        np.multiply((along * self._scales) @ along.T, self._kernel_pattern, out=kernel)
-        if curvature:
-            # Diagonals of the blocks [s, phi], [phi, s] and [phi, phi], as strided views.
-            flat, stride = kernel.reshape(-1), 2 * n + 1
-            flat[n: 2 * n * n: stride] += mixed
-            flat[2 * n * n:: stride] += mixed
-            flat[2 * n * n + n:: stride] -= speed * forward
-        return self._derivatives_t @ (kernel @ self._derivatives) + self._theta_hessian
+        ``curvature``, ``B' (sum_i r_i Hess_x(r_i)) B`` (r, r), a new array."""
+        jacobian = self._jacobian
+        curvature_part = (self._d_heading.T @ self._curvature_rows if curvature
+                          else self._no_curvature)
+        return pose_kernel.symmetric_sum(jacobian.T @ jacobian, curvature_part, self._theta_hessian)

@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import lapack
 
+from . import kkt_kernel
 from .problems import Problem, StepData
 
 
@@ -285,6 +286,7 @@ class ReducedRtiSolver:
         equal = problem.lbg == problem.ubg
         self._eq, self._in = np.flatnonzero(equal), np.flatnonzero(~equal)
         self._step = np.zeros(rank)
+        kkt_kernel.warm_up()
         self._pinned: np.ndarray | None = None
         self.equality_shortcut = True
         """Try the equality-only KKT solve before the QP solver (exact when it is taken)."""
@@ -306,28 +308,18 @@ class ReducedRtiSolver:
         then its exact solution; otherwise the QP solver decides the active set. The basis
         is rotated so that the equalities read ``R' d[:k] = b_e`` (see ``pinned_rows`` of
         :class:`~kideepc_ros.core.data.HankelBasis`): ``d[:k]`` by a k x k solve, ``d[k:]``
-        from the reduced (r - k) Hessian by a Cholesky solve (LAPACK ``dposv``, which
-        reports an indefinite Hessian as well). In tracking no bound is active in most
-        steps, and this is several times cheaper than a QP solver call.
+        from the reduced (r - k) Hessian by a Cholesky solve, which reports an indefinite
+        Hessian as well (compiled: :mod:`~kideepc_ros.core.kkt_kernel`). In tracking no
+        bound is active in most steps, and this is several times cheaper than a QP solver
+        call.
         """
         if not self.equality_shortcut or self._pinned is None:
             return None
-        k = self._pinned.shape[0]
-        step = self._step
-        step[:k] = self._pinned_inverse @ lba[self._eq]
-        rhs = -(gradient[k:] + hessian[k:, :k] @ step[:k])
-        # Symmetric: the transposed C-ordered copy is the Fortran-ordered matrix LAPACK takes.
-        _, solution, info = lapack.dposv(np.ascontiguousarray(hessian[k:, k:]).T, rhs,
-                                         overwrite_a=True, overwrite_b=True)
-        if info != 0:
+        outcome = kkt_kernel.equality_step(hessian, gradient, self._pinned_inverse, lba, uba,
+                                           self._eq, self._in, self._b_con_in, self._step)
+        if outcome == kkt_kernel.INDEFINITE:
             return INDEFINITE
-        step[k:] = solution
-        rows = self._b_con_in @ step
-        lower, upper = lba[self._in], uba[self._in]
-        # NaN fails both comparisons, so a non-finite step is refused too.
-        if not (min((rows - lower).min(), (upper - rows).min()) >= -1e-9):
-            return None
-        return step.copy()
+        return self._step.copy() if outcome == kkt_kernel.SOLVED else None
 
     def _use_basis(self) -> None:
         lifted = self._lifted
