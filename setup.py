@@ -22,7 +22,6 @@ setup(
         "ros-jazzy-rmw-fastrtps-cpp",
         "casadi>=3.6",
         "numpy",
-        "scipy",
         "numba",
         "pyyaml",
         "mcap",

@@ -2,8 +2,11 @@
 
 Why compiled: the step is a 62 x 62 Cholesky solve and a product with the inequality rows,
 but in numpy and scipy it took about a dozen calls (index, slice, copy, LAPACK ``dposv``,
-product, compare): 26 us, against about 14 us here, most of it LAPACK's Cholesky (measured,
-KiDeePC at the paper's sizes). See
+product, compare): 26 us, against about 10 us here (measured, KiDeePC at the paper's sizes).
+The Cholesky factorisation is written out: at this size LAPACK's ``potrf`` (numpy's, scipy's
+or numba's binding) took 13-18 us against 8 us for the plain loops, whose dot products LLVM
+vectorises once it may reassociate them (``fastmath`` reassoc/contract only: NaN and inf
+keep their meaning, and the tests check the results against LAPACK and CasADi). See
 :meth:`~kideepc_ros.core.solvers.ReducedRtiSolver._equality_step` for what it solves.
 """
 
@@ -21,8 +24,32 @@ INDEFINITE = 2
 
 BOUND_TOLERANCE = 1e-9
 
+_FAST = {"reassoc", "contract"}  # vectorised sums; no assumption about NaN or inf
 
-@njit(cache=True)
+
+@njit(cache=True, fastmath=_FAST)
+def cholesky_block(matrix: np.ndarray, start: int, factor: np.ndarray) -> bool:
+    """The lower Cholesky factor of ``matrix[start:, start:]`` into ``factor`` (only its
+    lower triangle is written); False if the block is not positive definite (or not
+    finite)."""
+    size = matrix.shape[0] - start
+    for j in range(size):
+        pivot = matrix[start + j, start + j]
+        for q in range(j):
+            pivot -= factor[j, q] * factor[j, q]
+        if not pivot > 0.0:
+            return False
+        diagonal = np.sqrt(pivot)
+        factor[j, j] = diagonal
+        for i in range(j + 1, size):
+            total = matrix[start + i, start + j]
+            for q in range(j):
+                total -= factor[i, q] * factor[j, q]
+            factor[i, j] = total / diagonal
+    return True
+
+
+@njit(cache=True, fastmath=_FAST)
 def equality_step(hessian: np.ndarray, gradient: np.ndarray, pinned_inverse: np.ndarray,
                   lower: np.ndarray, upper: np.ndarray, equal_rows: np.ndarray,
                   inequality_rows: np.ndarray, b_inequality: np.ndarray,
@@ -47,17 +74,14 @@ def equality_step(hessian: np.ndarray, gradient: np.ndarray, pinned_inverse: np.
         for b in range(k):
             total += pinned_inverse[a, b] * lower[equal_rows[b]]
         step[a] = total
-    reduced, rhs = np.empty((free, free)), np.empty(free)
+    rhs = np.empty(free)
     for a in range(free):
         total = gradient[k + a]
         for b in range(k):
             total += hessian[k + a, b] * step[b]
         rhs[a] = -total
-        for b in range(free):
-            reduced[a, b] = hessian[k + a, k + b]
-    try:
-        factor = np.linalg.cholesky(reduced)  # LAPACK potrf; raises if not definite
-    except Exception:  # noqa: BLE001 - numba raises LinAlgError, caught as Exception
+    factor = np.empty((free, free))
+    if not cholesky_block(hessian, k, factor):
         return INDEFINITE
     for a in range(free):  # forward substitution: L y = rhs
         total = rhs[a]

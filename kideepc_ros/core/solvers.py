@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import lapack
 
 from . import kkt_kernel
 from .problems import Problem, StepData
@@ -230,7 +229,7 @@ INDEFINITE = "indefinite"
 
 def _definite(matrix: np.ndarray) -> bool:
     """Whether the symmetric ``matrix`` is positive definite (a Cholesky factorisation)."""
-    return lapack.dpotrf(matrix.T)[1] == 0  # symmetric: .T is its Fortran order, no copy
+    return kkt_kernel.cholesky_block(matrix, 0, np.empty_like(matrix))
 
 
 class ReducedRtiSolver:
