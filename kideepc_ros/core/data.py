@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+from . import metric_kernel
+
 
 def hankel(signal: np.ndarray, depth: int) -> np.ndarray:
     """Block-Hankel matrix ``H_depth(signal)``.
@@ -244,8 +246,7 @@ class HankelBasis:
         self._count: int | None = None
         self._first: np.ndarray | None = None
         self._since_refresh = 0
-        self._two_columns: np.ndarray | None = None  # _slide's work arrays
-        self._two_by_two = np.zeros((2, 2))
+        metric_kernel.warm_up()
 
     # ------------------------------------------------------------------------- data
     def column(self, inputs: np.ndarray, states: np.ndarray, j: int) -> np.ndarray:
@@ -357,30 +358,15 @@ class HankelBasis:
             if not changed:
                 self._recompute_metric()
             return changed, None if shifted is None else self.basis.T @ shifted
-        # b_new, b_old = B' [new, old], in one product.
-        stacked = self._two_columns
-        stacked[0], stacked[1] = new, old
-        projected = stacked @ self.basis  # rows: b_new, b_old
-        minv = self.metric_inverse
         warm = None if shifted is None else shifted @ self.basis
         self._pending.append((new, old))
         if len(self._pending) >= self._MAX_PENDING:
             self._materialise()
-        # Woodbury for M + b_new b_new' - b_old b_old': one rank-2 update of M^-1.
-        mu = minv @ projected.T
-        capacitance = projected @ mu
-        c00, c01, c11 = capacitance[0, 0] + 1.0, capacitance[0, 1], capacitance[1, 1] - 1.0
-        determinant = c00 * c11 - c01 * c01
-        # M' stays positive definite iff 1 + b_new' M^-1 b_new > 0 (always) and the
-        # downdate keeps it so: det(C) < 0 with C = diag(1, -1) + U' M^-1 U.
-        if determinant >= -1e-12 * max(1.0, abs(c00)):
+        # Woodbury for M + b_new b_new' - b_old b_old': one rank-2 update of M^-1 (compiled:
+        # :mod:`~kideepc_ros.core.metric_kernel`).
+        if not metric_kernel.woodbury_slide(self.metric_inverse, self.basis, new, old):
             self.metric_resets += 1  # rounding would lose definiteness: recompute
             self._recompute_metric()
-            return False, warm
-        inverse = self._two_by_two
-        inverse[0, 0], inverse[0, 1] = c11 / determinant, -c01 / determinant
-        inverse[1, 0], inverse[1, 1] = -c01 / determinant, c00 / determinant
-        minv -= (mu @ inverse) @ mu.T
         return False, warm
 
     def _shifted(self, g: np.ndarray) -> np.ndarray:
@@ -397,7 +383,6 @@ class HankelBasis:
 
     def _rebuild(self, d: np.ndarray) -> bool:
         self.rows = d.shape[0]
-        self._two_columns = np.zeros((2, self.rows))
         self._gram = d @ d.T
         self._pending.clear()
         self._first = d[:, 0].copy()
