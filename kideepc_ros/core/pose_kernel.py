@@ -102,14 +102,15 @@ def gradient_terms(residual: np.ndarray, speed: np.ndarray, cos_h: np.ndarray,
 
 
 @njit(cache=_CACHE)
-def symmetric_sum(gauss_newton: np.ndarray, product: np.ndarray,
-                  fixed: np.ndarray) -> np.ndarray:
-    """``G + P + P' + F`` (r, r), a new array: one pass instead of three numpy calls."""
+def symmetric_sum(gauss_newton: np.ndarray, product: np.ndarray, fixed: np.ndarray,
+                  plus: np.ndarray) -> np.ndarray:
+    """``G + P + P' + F + A`` (r, r), a new array: one pass instead of four numpy calls."""
     size = fixed.shape[0]
     total = np.empty((size, size))
     for a in range(size):
         for b in range(size):
-            total[a, b] = gauss_newton[a, b] + product[a, b] + product[b, a] + fixed[a, b]
+            total[a, b] = (gauss_newton[a, b] + product[a, b] + product[b, a] + fixed[a, b]
+                           + plus[a, b])
     return total
 
 
@@ -123,4 +124,4 @@ def warm_up() -> None:
     gradient_terms(residual, speed, cos_h, sin_h, 0.05, sqrt_q, rows, rows.copy(), rows.copy(),
                    np.zeros((2 * n, rank)), rows.copy(), np.zeros(rank))
     square = np.zeros((rank, rank))
-    symmetric_sum(square, square, square)
+    symmetric_sum(square, square, square, square)

@@ -114,10 +114,13 @@ class PoseResidual:
                                    self._curvature_rows, self._gradient)
         return residual, self._gradient
 
-    def hessian(self, curvature: bool = True) -> np.ndarray:
+    def hessian(self, curvature: bool = True, plus: np.ndarray | None = None) -> np.ndarray:
         """At the point of the last :meth:`evaluate`: ``(J B)'(J B)`` plus, with
-        ``curvature``, ``B' (sum_i r_i Hess_x(r_i)) B`` (r, r), a new array."""
+        ``curvature``, ``B' (sum_i r_i Hess_x(r_i)) B``, plus ``plus`` (r, r; e.g. the
+        Hessian of the other cost terms), a new array (r, r)."""
         jacobian = self._jacobian
         curvature_part = (self._d_heading.T @ self._curvature_rows if curvature
                           else self._no_curvature)
-        return pose_kernel.symmetric_sum(jacobian.T @ jacobian, curvature_part, self._theta_hessian)
+        return pose_kernel.symmetric_sum(jacobian.T @ jacobian, curvature_part,
+                                         self._theta_hessian,
+                                         self._no_curvature if plus is None else plus)

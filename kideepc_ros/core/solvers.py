@@ -351,24 +351,24 @@ class ReducedRtiSolver:
         np.multiply(lifted.lin_weights, lifted.lin_offset, out=self._scaled_offset)
         regulariser = lifted.lambda_alpha * lifted.basis.metric_inverse
         base = self._h_lin + regulariser  # the Hessian of the affine rows and ||alpha||^2
+        # Their gradient B_lin'(B_lin w - offset) + P w is base w - B_lin' offset.
+        offset_gradient = self._b_lin.T @ self._scaled_offset
         h_in, g_in = qp.inputs[self._qp_in["h"]], qp.inputs[self._qp_in["g"]]
         lba, uba = qp.inputs[self._qp_in["lba"]], qp.inputs[self._qp_in["uba"]]
         elapsed = qp_elapsed = 0.0
         success, status = True, "no QP"
         for _ in range(iterations):
             start = time.perf_counter()
-            r_lin = self._b_lin @ w - self._scaled_offset
             hessian = base
-            gradient = self._b_lin.T @ r_lin
-            gradient += regulariser @ w
+            gradient = base @ w
+            gradient -= offset_gradient
             exact, r_nl = False, None
             if pose is not None:
                 exact = self.exact_hessian
                 np.matmul(self._b_nl, w, out=self._x)
                 r_nl, kinematic_gradient = pose.evaluate(self._x, lifted.p_nl)
                 gradient += kinematic_gradient
-                hessian = pose.hessian(curvature=exact)
-                hessian += base
+                hessian = pose.hessian(curvature=exact, plus=base)
             constraint = self._b_con @ w - lifted.con_offset
             np.subtract(problem.lbg, constraint, out=lba)
             np.subtract(problem.ubg, constraint, out=uba)
@@ -377,8 +377,7 @@ class ReducedRtiSolver:
             if exact and (step is INDEFINITE or (step is None and not _definite(hessian))):
                 # The exact Hessian is not convex here: this iteration is Gauss-Newton.
                 exact = False
-                hessian = pose.hessian(curvature=False)
-                hessian += base
+                hessian = pose.hessian(curvature=False, plus=base)
                 if step is INDEFINITE:
                     step = self._equality_step(hessian, gradient, lba, uba)
             self.exact_steps += exact
@@ -401,7 +400,7 @@ class ReducedRtiSolver:
             # DeePC's residual is affine: its QP step is the exact minimiser, nothing to damp.
             if self.line_search and pose is not None and not (
                     np.max(np.abs(self._b_nl @ step)) <= self.LINE_SEARCH_ABOVE):
-                step = self._damped(w, step, r_lin, regulariser, constraint, r_nl)
+                step = self._damped(w, step, regulariser, constraint, r_nl)
             elapsed += time.perf_counter() - start
             w = w + step
         return SolveResult(w, success, status, iterations, elapsed, None, qp_elapsed)
@@ -418,14 +417,14 @@ class ReducedRtiSolver:
         cost = float(r_lin @ r_lin + w @ (regulariser @ w) + r_nl @ r_nl)
         return cost + self.MERIT_PENALTY * float(violation)
 
-    def _damped(self, w: np.ndarray, step: np.ndarray, r_lin: np.ndarray,
-                regulariser: np.ndarray, constraint: np.ndarray,
-                r_nl: np.ndarray) -> np.ndarray:
+    def _damped(self, w: np.ndarray, step: np.ndarray, regulariser: np.ndarray,
+                constraint: np.ndarray, r_nl: np.ndarray) -> np.ndarray:
         """The step, halved (at most :data:`LINE_SEARCH_HALVINGS` times) until the merit
         function decreases: far from the reference the linearised kinematics can
         overshoot, and a full step then flips the input between its bounds tick after tick.
         Near the solution the full step decreases the merit and is taken unchanged."""
         lifted = self._lifted
+        r_lin = self._b_lin @ w - self._scaled_offset
         before = self._merit(w, r_lin, regulariser, constraint, r_nl)
         for _ in range(self.LINE_SEARCH_HALVINGS + 1):
             trial = w + step
