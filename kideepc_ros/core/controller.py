@@ -405,9 +405,11 @@ class RecedingHorizonController:
         settings = self.settings
         if self._plan is None or not solution.success:
             return solution, plan
-        expected = self._plan[:, min(self._plan_age + 1, self._plan.shape[1] - 1)]
+        expected = self._plan[:, min(self._plan_age + 1, self._plan.shape[1] - 1)].tolist()
         for _ in range(settings.gn_extra_iterations):
-            if np.max(np.abs(plan[0][:, 0] - expected)) <= settings.gn_step_tolerance:
+            first = plan[0][:, 0].tolist()  # two numbers: plain floats are cheaper
+            if max(abs(first[0] - expected[0]), abs(first[1] - expected[1])) <= (
+                    settings.gn_step_tolerance):
                 break
             again = self.solver.solve(solution.w, data, 1)
             if not again.success:
@@ -415,7 +417,7 @@ class RecedingHorizonController:
             again.solve_time += solution.solve_time
             again.qp_time += solution.qp_time
             again.iterations += solution.iterations
-            expected = plan[0][:, 0]
+            expected = first
             solution, plan = again, self._evaluate_plan(again.w, again.parameters)
         return solution, plan
 

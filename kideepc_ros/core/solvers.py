@@ -392,14 +392,14 @@ class ReducedRtiSolver:
                 step = qp.outputs[self._qp_x]
                 status = str(stats.get("return_status", code))
                 success = (code == 0 and bool(stats.get("success", False))
-                           and bool(np.all(np.isfinite(step))))
+                           and bool(np.isfinite(step).all()))
             qp_elapsed += time.perf_counter() - qp_start
             if not success:
                 elapsed += time.perf_counter() - start
                 break
             # DeePC's residual is affine: its QP step is the exact minimiser, nothing to damp.
             if self.line_search and pose is not None and not (
-                    np.max(np.abs(self._b_nl @ step)) <= self.LINE_SEARCH_ABOVE):
+                    np.abs(self._b_nl @ step).max() <= self.LINE_SEARCH_ABOVE):
                 step = self._damped(w, step, regulariser, constraint, r_nl)
             elapsed += time.perf_counter() - start
             w = w + step
