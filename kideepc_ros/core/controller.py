@@ -362,7 +362,8 @@ class RecedingHorizonController:
         references = self._reference_at(self._offsets)  # k = 0..N in one interpolation
         reference_window = references[1:]
         data = StepData(window.inputs, window.states, self.recent.inputs,
-                        np.vstack([self.recent.states, state]), reference_window, self.columns)
+                        np.concatenate((self.recent.states, state[None])), reference_window,
+                        self.columns)
         iterations = settings.gn_iterations if self._solved_once else settings.warmup_iterations
         solution = self.solver.solve(self._w, data, iterations)
         plan = self._evaluate_plan(solution.w, solution.parameters) if solution.success else None

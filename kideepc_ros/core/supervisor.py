@@ -230,7 +230,7 @@ class Supervisor:
         robot stops until a new one arrives).
         """
         last = self._good
-        usable = not sample.problem and bool(np.all(np.isfinite(sample.state)))
+        usable = not sample.problem and bool(np.isfinite(sample.state).all())
         jump = self._jump(last, sample) if usable and last is not None else ""
         if not jump:
             self._odom = sample  # an invalid one too: the tick stops on it
@@ -329,7 +329,7 @@ class Supervisor:
             self._note(Health.WARN, f"reference {factor:.2f}x too fast for the bounds: "
                        f"followed {factor:.2f}x slower")
         odom = self._odom
-        if odom is not None and np.all(np.isfinite(odom.state[:2])):
+        if odom is not None and np.isfinite(odom.state[:2]).all():
             distance = float(np.hypot(*(reference.xy[0] - odom.state[:2])))
             if distance > settings.reference_start_distance:
                 self._note(Health.WARN, f"reference starts {distance:.2f} m from the robot")
@@ -461,7 +461,7 @@ class Supervisor:
         record.odom_age_ms = 1e3 * age
         if odom.problem:
             return f"odometry is invalid: {odom.problem}", False
-        if not np.all(np.isfinite(odom.state)):
+        if not np.isfinite(odom.state).all():
             return "odometry is not finite", False
         if -age > settings.odom_future_tolerance:
             return (f"odometry is stamped {-age:.3f} s ahead of the tick "
