@@ -316,6 +316,15 @@ def test_wall_clock_velocities_are_fitted_with_the_bend_where_a_command_acts():
     assert abs(interpolated(history, 0.05, 0.05)[3] - v(0.05)) > 5e-3
 
 
+def test_wall_clock_fit_falls_back_to_interpolation_on_repeated_stamps():
+    # Three samples at one stamp: the line's slope is undetermined (a rank-deficient fit).
+    history = [OdomSample(0.05, np.array([0.0, 0.0, 0.0, v, 0.0]), 0.05)
+               for v in (0.2, 0.3, 0.4)]
+    state = fitted(history, 0.05, 0.05, since=-1.0, switch=1.0)
+    np.testing.assert_array_equal(state, interpolated(history, 0.05, 0.05))
+    assert np.isfinite(state).all()
+
+
 def test_wall_clock_a_tick_without_odometry_around_it_stays_out_of_the_data_window():
     supervisor = _supervisor(clock_mode="wall")
     _wall_ticks(supervisor, 12, odometry_gap=(0.13, 0.31))  # 0.12 ... 0.32: 200 ms apart

@@ -151,10 +151,11 @@ def fitted(history: Sequence[OdomSample], when: float, widest: float, since: flo
     if t[-1] > switch - when:
         columns.append(np.maximum(0.0, t - (switch - when)))
     design = np.column_stack(columns)
-    if np.linalg.matrix_rank(design) < design.shape[1]:
-        return pose
     velocities = np.array([sample.state[3:] for sample in near])
-    coefficients = np.linalg.lstsq(design, velocities, rcond=None)[0]
+    # lstsq reports the rank it found (matrix_rank's tolerance): no second SVD for it.
+    coefficients, _, rank, _ = np.linalg.lstsq(design, velocities, rcond=None)
+    if rank < design.shape[1]:
+        return pose
     pose[3:] = coefficients[0]
     return pose
 
