@@ -3,11 +3,11 @@
 Why compiled: the horizon's recursion (cumulative headings and positions, sums over the
 later poses, the Jacobian rows in z as running sums) is a few thousand multiply-adds, but in
 numpy it took about forty array calls of a microsecond each: 67 us for the residual, the
-gradient and the Hessian, a quarter of the whole tick. One call here takes about 25 us,
-most of it the two BLAS products that remain (measured, KiDeePC at the paper's sizes). numba
-compiles on the first call of a process and caches the machine code beside this file (or in
-the user's cache directory where that is read-only); :func:`warm_up` makes that happen at
-start-up, not in the first tick.
+gradient and the Hessian, a quarter of the whole tick. Here the residual, the gradient and
+the Jacobian rows take about 7 us, and the Hessian about 25 us with its two BLAS products
+(measured, KiDeePC at the paper's sizes). numba compiles on the first call of a process and
+caches the machine code beside this file (or in the user's cache directory where that is
+read-only); :func:`warm_up` makes that happen at start-up, not in the first tick.
 
 Conventions, shared by the functions: ``horizon`` N; velocities ``x`` (2N,) interleaved
 ``[v_0, omega_0, ...]``; ``p_nl`` (5 + 3N,) is ``[x_dyn,0 (2), pose_0 (3), ref_1..N (3N)]``;
@@ -21,10 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-_CACHE = True
 
-
-@njit(cache=_CACHE)
+@njit(cache=True)
 def walk(x: np.ndarray, p_nl: np.ndarray, sample_time: float, sqrt_q: np.ndarray,
          fitted_start: bool, shift: float, residual: np.ndarray, speed: np.ndarray,
          cos_h: np.ndarray, sin_h: np.ndarray) -> None:
@@ -59,7 +57,7 @@ def walk(x: np.ndarray, p_nl: np.ndarray, sample_time: float, sqrt_q: np.ndarray
         residual[3 * j + 2] = sqrt_q[2] * (theta - p_nl[ref + 2])
 
 
-@njit(cache=_CACHE)
+@njit(cache=True)
 def gradient_terms(residual: np.ndarray, speed: np.ndarray, cos_h: np.ndarray,
                    sin_h: np.ndarray, sample_time: float, sqrt_q: np.ndarray,
                    d_speed: np.ndarray, d_heading: np.ndarray, theta_jacobian: np.ndarray,
@@ -101,7 +99,7 @@ def gradient_terms(residual: np.ndarray, speed: np.ndarray, cos_h: np.ndarray,
             gradient[i] += row_x * r_x + row_y * r_y + theta_jacobian[j, i] * r_theta
 
 
-@njit(cache=_CACHE)
+@njit(cache=True)
 def symmetric_sum(gauss_newton: np.ndarray, product: np.ndarray, fixed: np.ndarray,
                   plus: np.ndarray) -> np.ndarray:
     """``G + P + P' + F + A`` (r, r), a new array: one pass instead of four numpy calls."""

@@ -89,7 +89,7 @@ class PoseResidual:
         self._jacobian = np.zeros((2 * self.horizon, rank))
         self._curvature_rows = np.zeros((self.horizon, rank))
         self._gradient = np.zeros(rank)
-        self._no_curvature = np.zeros((rank, rank))
+        self._zero_square = np.zeros((rank, rank))
 
     def _walk(self, x: np.ndarray, p_nl: np.ndarray) -> np.ndarray:
         """The residual (3N,) at velocities ``x``; speeds and headings kept for the
@@ -120,7 +120,7 @@ class PoseResidual:
         Hessian of the other cost terms), a new array (r, r)."""
         jacobian = self._jacobian
         curvature_part = (self._d_heading.T @ self._curvature_rows if curvature
-                          else self._no_curvature)
+                          else self._zero_square)
         return pose_kernel.symmetric_sum(jacobian.T @ jacobian, curvature_part,
                                          self._theta_hessian,
-                                         self._no_curvature if plus is None else plus)
+                                         self._zero_square if plus is None else plus)
