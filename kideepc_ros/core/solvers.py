@@ -223,10 +223,6 @@ class RtiSolver:
         return SolveResult(w, success, status, iterations, elapsed, p, qp_elapsed)
 
 
-INDEFINITE = "indefinite"
-"""What :meth:`ReducedRtiSolver._equality_step` returns for a Hessian that is not convex."""
-
-
 def _definite(matrix: np.ndarray) -> bool:
     """Whether the symmetric ``matrix`` is positive definite (a Cholesky factorisation)."""
     return kkt_kernel.cholesky_block(matrix, 0, np.empty_like(matrix))
@@ -296,10 +292,12 @@ class ReducedRtiSolver:
         self.name = f"rti/{qp_solver}"
 
     def _equality_step(self, hessian: np.ndarray, gradient: np.ndarray, lba: np.ndarray,
-                       uba: np.ndarray) -> np.ndarray | str | None:
-        """The QP's solution if no inequality is active at it; None if one is (or there is
-        no shortcut); :data:`INDEFINITE` if the Hessian is not positive definite on the
-        directions the equalities leave free.
+                       uba: np.ndarray) -> int:
+        """:data:`~kideepc_ros.core.kkt_kernel.SOLVED` with the QP's solution in
+        ``self._step`` if no inequality is active at it;
+        :data:`~kideepc_ros.core.kkt_kernel.BOUND_ACTIVE` if one is (or there is no
+        shortcut: the QP solver decides); :data:`~kideepc_ros.core.kkt_kernel.INDEFINITE`
+        if the Hessian is not positive definite on the directions the equalities leave free.
 
         Solves the QP with the equality constraints alone (the initial window (3e) and
         (3f)) and accepts the step only if it satisfies every inequality row (bounds (3g))
@@ -313,12 +311,9 @@ class ReducedRtiSolver:
         call.
         """
         if not self.equality_shortcut or self._pinned is None:
-            return None
-        outcome = kkt_kernel.equality_step(hessian, gradient, self._pinned_inverse, lba, uba,
-                                           self._eq, self._in, self._b_con_in, self._step)
-        if outcome == kkt_kernel.INDEFINITE:
-            return INDEFINITE
-        return self._step.copy() if outcome == kkt_kernel.SOLVED else None
+            return kkt_kernel.BOUND_ACTIVE
+        return kkt_kernel.equality_step(hessian, gradient, self._pinned_inverse, lba, uba,
+                                        self._eq, self._in, self._b_con_in, self._step)
 
     def _use_basis(self) -> None:
         lifted = self._lifted
@@ -373,15 +368,17 @@ class ReducedRtiSolver:
             np.subtract(problem.lbg, constraint, out=lba)
             np.subtract(problem.ubg, constraint, out=uba)
             qp_start = time.perf_counter()
-            step = self._equality_step(hessian, gradient, lba, uba)
-            if exact and (step is INDEFINITE or (step is None and not _definite(hessian))):
+            outcome = self._equality_step(hessian, gradient, lba, uba)
+            if exact and (outcome == kkt_kernel.INDEFINITE or (
+                    outcome == kkt_kernel.BOUND_ACTIVE and not _definite(hessian))):
                 # The exact Hessian is not convex here: this iteration is Gauss-Newton.
                 exact = False
                 hessian = pose.hessian(curvature=False, plus=base)
-                if step is INDEFINITE:
-                    step = self._equality_step(hessian, gradient, lba, uba)
+                if outcome == kkt_kernel.INDEFINITE:
+                    outcome = self._equality_step(hessian, gradient, lba, uba)
             self.exact_steps += exact
-            if step is not None and step is not INDEFINITE:
+            if outcome == kkt_kernel.SOLVED:
+                step = self._step.copy()
                 status, success = "equality KKT, no bound active", True
                 self.kkt_steps += 1
             else:
