@@ -23,7 +23,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <!-- Not packaged by rosdep on Jazzy: installed with pip (see README). -->
-  <!-- casadi, numba, mcap, mcap-ros2-support, rosbags -->
+  <!-- casadi, numba, mujoco, mcap, mcap-ros2-support, rosbags -->
 
   <test_depend>python3-pytest</test_depend>
 

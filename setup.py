@@ -10,6 +10,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
+    package_data={"kideepc_ros": ["core/plants/models/*.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -23,6 +24,7 @@ setup(
         "casadi>=3.6",
         "numpy",
         "numba",
+        "mujoco>=3.1",
         "pyyaml",
         "mcap",
         "mcap-ros2-support",

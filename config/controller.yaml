@@ -16,7 +16,7 @@ controller:
     hankel_update: sliding
     # reduced: decision z in the rank-r basis of [H_u; H_x; 1'] (size independent of T; ours); full: alpha with T - L + 1 entries (the paper's (3c)). [string] unit: -; one of reduced|full
     hankel_form: reduced
-    # rank r of the reduced form; 0: m L + n + 1 for KiDeePC (n = 2, exact), 1.3 (m L + n + 1) for DeePC (n = 5, measured). [integer] unit: -; >= 0, <= 2000
+    # rank r of the reduced form; 0: for KiDeePC m L + p (T_ini + 1) + 1 regressors of which the data keeps m L + n + 1 (the order n estimated), for DeePC 1.3 (m L + n + 1) (n = 5). [integer] unit: -; >= 0, <= 2000
     hankel_rank: 0
     # reduced form: slides of the data window between eigendecompositions of D D' (the metric follows every slide; 0: never). [integer] unit: samples; >= 0, <= 100000
     basis_refresh: 100
@@ -24,7 +24,7 @@ controller:
     basis_gap: 100.0
     # reduced form: on: one subspace-iteration step of the basis every slide; auto: on for DeePC (its pose rows drift with the robot), off for KiDeePC (LTI: the behaviour's subspace does not move). [string] unit: -; one of auto|on|off
     basis_tracking: auto
-    # reduced form: pca: leading eigenvectors of D D'; regression: graph of the least-squares predictor of the states from the inputs, the state at k = 0 and 1 (needs rank m L + n + 1); auto: regression for KiDeePC, pca for DeePC. [string] unit: -; one of auto|pca|regression
+    # reduced form: pca: leading eigenvectors of D D'; regression: graph of the ridge least-squares predictor of the future velocities from the inputs, the initial window's velocities and 1, the order chosen from the data (needs the default hankel_rank); auto: regression for KiDeePC, pca for DeePC. [string] unit: -; one of auto|pca|regression
     basis_estimate: auto
     # KiDeePC's pose propagation (3d): euler (the paper's, exact for its Euler-stepped plant), trapezoidal (mean velocity over each step: second order for a robot that moves continuously; the NMPC then also solves its lags exactly), auto: euler on the sim clock, trapezoidal on the wall clock (ours: the wall-clock loop tracked at 0.0043 m with euler, 0.0030 m with trapezoidal, offline replay). [string] unit: -; one of auto|euler|trapezoidal
     kinematics: auto
@@ -74,6 +74,8 @@ controller:
     reference_offset: [0.0, 0.0, 0.0]
     # robot: the reference starts at the pose the collection phase ends in; origin: as defined. [string] unit: -; one of robot|origin
     reference_anchor: robot
+    # the NMPC's velocity model: nominal (the lags model_tau_v, model_tau_omega), identified (lags, gains, offsets and input delays fitted to the collection data by least squares), true (the simulated plant's own model: offline only). [string] unit: -; one of nominal|identified|true
+    nmpc_model: nominal
     # tau_v of the NMPC model (nmpc only: assumed known). [double] unit: s; > 0.0
     model_tau_v: 0.3
     # tau_omega of the NMPC model (nmpc only). [double] unit: s; > 0.0

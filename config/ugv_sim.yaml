@@ -12,6 +12,34 @@ ugv_sim:
     tau_omega: 0.2
     # start (p_x, p_y, theta). [double[]] unit: m, m, rad
     initial_pose: [0.0, 0.0, 0.0]
+    # the simulated robot: lag (the paper's first-order velocity lags), delay (lags behind an input delay), second_order (an underdamped drive), deadband_drag (deadband, gain and quadratic drag), slip (speed-dependent turning slip), payload (slower lags), mujoco (a physics-simulated differential drive). [string] unit: -; one of lag|delay|second_order|deadband_drag|slip|payload|mujoco
+    plant: lag
+    # delay plant: input delay in sample times Ts. [integer] unit: samples; >= 0, <= 50
+    delay_steps: 2
+    # second_order plant: natural frequency of the (v, omega) drives. [double[]] unit: rad/s; > 0.0
+    drive_frequency: [6.0, 8.0]
+    # second_order plant: damping ratio of the (v, omega) drives. [double[]] unit: -; > 0.0
+    drive_damping: [0.4, 0.4]
+    # deadband_drag plant: steady-state gain of (u_v, u_omega) past the deadband. [double[]] unit: -; > 0.0
+    drive_gain: [1.2, 1.1]
+    # deadband_drag plant: |u| below this moves nothing. [double[]] unit: -; >= 0.0, <= 0.5
+    deadband: [0.05, 0.05]
+    # deadband_drag plant: quadratic drag c in dv/dt = (g db(u) - v - c v|v|) / tau. [double[]] unit: s/m, s/rad; >= 0.0
+    drag: [0.6, 0.3]
+    # slip plant: (c_v, c_omega): the drive reaches u_v (1 - c_v |omega|) and u_omega / (1 + c_omega v^2). [double[]] unit: s/rad, s^2/m^2; >= 0.0
+    slip: [0.25, 1.5]
+    # payload plant: the lags tau_v, tau_omega times this. [double] unit: -; > 0.0
+    payload_scale: 2.0
+    # mujoco plant: the packaged model, turtlebot3 (~1 kg) or jackal (~16 kg). [string] unit: -; one of turtlebot3|jackal
+    mujoco_robot: jackal
+    # mujoco plant: physics time step (implicitfast). [double] unit: s; >= 0.0001, <= 0.005
+    mujoco_timestep: 0.002
+    # mujoco plant: an external force on the chassis: start (plant time), duration, world (f_x, f_y); duration 0: none. [double[]] unit: s, s, N, N
+    push: [0.0, 0.0, 0.0, 0.0]
+    # mujoco plant: a region (x_min, y_min, x_max, y_max) where the wheels' friction is scaled by the last value; an empty region: none. [double[]] unit: m, m, m, m, -
+    slippery_patch: [0.0, 0.0, 0.0, 0.0, 1.0]
+    # mujoco plant: from this plant time on, the left wheel's force limit times the second value (1: none). [double[]] unit: s, -
+    weak_motor: [0.0, 1.0]
     # commands are clipped to [u_min, u_max]. [double[]] unit: -
     u_min: [-1.0, -1.0]
     # upper clip of (u_v, u_omega). [double[]] unit: -

@@ -7,7 +7,7 @@ from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.controller import COLLECTING, RESYNC, TRACKING, RecedingHorizonController
 from kideepc_ros.core.experiment import run_closed_loop
 from kideepc_ros.core.metrics import summarize
-from kideepc_ros.core.plant import SimulatedUGV
+from kideepc_ros.core.plants import make_plant
 from kideepc_ros.core.solvers import SolveResult
 
 pytestmark: list = []  # fast tier: no ROS, no install
@@ -52,7 +52,7 @@ def test_reference_starts_at_the_robot_and_collection_is_the_multisine(kideepc_r
 def _controller_after_collection(**overrides):
     settings = load_controller_settings(overrides=overrides)
     controller = RecedingHorizonController(settings)
-    plant = SimulatedUGV(load_sim_settings())
+    plant = make_plant(load_sim_settings())
     phases = []
     for _ in range(settings.data_length + 5):
         result = controller.step(plant.measure())
@@ -168,7 +168,7 @@ def test_standstill_does_not_flood_the_data_window(tolerance, keeps_excitation):
     # pose held: the robot stands for longer than the data window T = 150.
     settings = load_controller_settings(overrides={"rest_tolerance": tolerance})
     controller = RecedingHorizonController(settings)
-    plant = SimulatedUGV(load_sim_settings())
+    plant = make_plant(load_sim_settings())
     times = np.arange(0.0, 6.0, 0.5)
     path = TimedPath.from_waypoints(times, np.column_stack([0.2 * times, 0.0 * times]))
     for _ in range(settings.data_length):
@@ -202,7 +202,7 @@ def _offset_run_du(overrides: dict, line_search: bool = True) -> float:
                                                    "reference_offset": [-3.0, 0.0, np.pi]})
     controller = RecedingHorizonController(settings)
     controller.solver.line_search = line_search
-    plant = SimulatedUGV(load_sim_settings())
+    plant = make_plant(load_sim_settings())
     inputs = []
     for _ in range(settings.data_length + 200):
         result = controller.step(plant.measure())

@@ -11,7 +11,7 @@ from kideepc_ros.core.model import (
     f_kin,
     rollout_kinematics,
 )
-from kideepc_ros.core.plant import SimulatedUGV
+from kideepc_ros.core.plants import make_plant
 
 pytestmark: list = []  # fast tier: no ROS, no install
 
@@ -60,7 +60,7 @@ def test_rollout_matches_repeated_kinematics():
 def test_trapezoidal_kinematics_follow_a_continuously_moving_robot():
     # The exact real-time plant, sampled every Ts, under a changing command: the rule that
     # uses the mean velocity over each step predicts its poses far better than Euler's.
-    plant = SimulatedUGV(SimSettings())
+    plant = make_plant(SimSettings())
     states = [plant.state.copy()]
     for k in range(40):
         plant.advance(0.05, np.array([1.0 if k < 20 else 0.2, 0.8 if k < 10 else -0.5]))

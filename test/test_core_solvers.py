@@ -9,7 +9,7 @@ import pytest
 
 from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.controller import RecedingHorizonController
-from kideepc_ros.core.plant import SimulatedUGV
+from kideepc_ros.core.plants import make_plant
 from kideepc_ros.core.problems import build_problem
 from kideepc_ros.core.solvers import IpoptSolver, ReducedRtiSolver, RtiSolver
 
@@ -21,7 +21,7 @@ def _step_data(method: str, tracking_steps: int = 30):
     step), caught on their way into the solver."""
     settings = load_controller_settings(overrides={"method": method})
     controller = RecedingHorizonController(settings)
-    plant = SimulatedUGV(load_sim_settings())
+    plant = make_plant(load_sim_settings())
     for _ in range(settings.data_length + tracking_steps):
         plant.step(controller.step(plant.measure()).u)
     caught = {}
@@ -120,7 +120,7 @@ def test_reduced_problem_size_does_not_depend_on_the_data_length(method):
                                                        "data_length": data_length})
         problem = build_problem(settings)
         rows = 4 * settings.window + 1 if method == "kideepc" else 7 * settings.window + 6
-        rank = 2 * settings.window + 3 if method == "kideepc" else 99
+        rank = 2 * settings.window + 2 * (settings.t_ini + 1) + 1 if method == "kideepc" else 99
         assert problem.n_w == rank
         # p holds the basis (rows x r) and the metric factor (r x r), never the Hankel.
         assert int(problem.p.numel()) >= rows * rank + rank * rank
@@ -132,7 +132,7 @@ def test_reduced_problem_size_does_not_depend_on_the_data_length(method):
 def test_problems_are_not_rebuilt_in_the_loop(monkeypatch):
     settings = load_controller_settings()
     controller = RecedingHorizonController(settings)
-    plant = SimulatedUGV(load_sim_settings())
+    plant = make_plant(load_sim_settings())
     built = []
     for name in ("Function", "conic", "nlpsol"):
         real = getattr(ca, name)

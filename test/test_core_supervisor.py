@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from kideepc_ros.core.config import load_controller_settings, load_sim_settings
-from kideepc_ros.core.plant import SimulatedUGV
+from kideepc_ros.core.plants import make_plant
 from kideepc_ros.core.solvers import SolveResult
 from kideepc_ros.core.supervisor import (
     OdomSample,
@@ -44,7 +44,7 @@ def _run(supervisor, plant, ticks, start=0, odom=None):
 def tracking():
     """A supervisor (lock-stepped) that has collected its data and tracks."""
     supervisor = _supervisor(clock_mode="sim")
-    plant = SimulatedUGV(load_sim_settings())
+    plant = make_plant(load_sim_settings())
     ticks = supervisor.settings.data_length + 3
     outputs = _run(supervisor, plant, ticks)
     assert outputs[-1].record.phase == Phase.TRACKING

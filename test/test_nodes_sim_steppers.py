@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from kideepc_ros.core.config import SimSettings
-from kideepc_ros.core.plant import HeldCommand, SimulatedUGV
+from kideepc_ros.core.plants import HeldCommand, make_plant
 from kideepc_ros.nodes.sim_steppers import RealTimePlant
 
 pytestmark: list = []  # fast tier: the stepper with a stand-in node, no ROS graph
@@ -31,7 +31,7 @@ class _Node:
 
     def __init__(self) -> None:
         self.settings = SimSettings()
-        self.plant = SimulatedUGV(self.settings)
+        self.plant = make_plant(self.settings)
         self.command = HeldCommand(self.settings.cmd_timeout)
         self.clock = _Clock()
         self.published: list[int] = []

@@ -69,8 +69,9 @@ class ControllerSettings:
                              "[H_u; H_x; 1'] (size independent of T; ours); full: alpha with "
                              "T - L + 1 entries (the paper's (3c))",
                              choices=("reduced", "full"))
-    hankel_rank: int = _spec(0, "-", "rank r of the reduced form; 0: m L + n + 1 for KiDeePC "
-                             "(n = 2, exact), 1.3 (m L + n + 1) for DeePC (n = 5, measured)",
+    hankel_rank: int = _spec(0, "-", "rank r of the reduced form; 0: for KiDeePC m L + p "
+                             "(T_ini + 1) + 1 regressors of which the data keeps m L + n + 1 "
+                             "(the order n estimated), for DeePC 1.3 (m L + n + 1) (n = 5)",
                              low=0, high=2000)
     basis_refresh: int = _spec(100, "samples", "reduced form: slides of the data window "
                                "between eigendecompositions of D D' (the metric follows every "
@@ -84,10 +85,11 @@ class ControllerSettings:
                                 "drift with the robot), off for KiDeePC (LTI: the behaviour's "
                                 "subspace does not move)", choices=("auto", "on", "off"))
     basis_estimate: str = _spec("auto", "-", "reduced form: pca: leading eigenvectors of "
-                                "D D'; regression: graph of the least-squares predictor of "
-                                "the states from the inputs, the state at k = 0 and 1 (needs "
-                                "rank m L + n + 1); auto: regression for KiDeePC, pca for "
-                                "DeePC", choices=("auto", "pca", "regression"))
+                                "D D'; regression: graph of the ridge least-squares predictor "
+                                "of the future velocities from the inputs, the initial "
+                                "window's velocities and 1, the order chosen from the data "
+                                "(needs the default hankel_rank); auto: regression for "
+                                "KiDeePC, pca for DeePC", choices=("auto", "pca", "regression"))
     kinematics: str = _spec("auto", "-", "KiDeePC's pose propagation (3d): euler (the paper's, "
                             "exact for its Euler-stepped plant), trapezoidal (mean velocity "
                             "over each step: second order for a robot that moves "
@@ -153,6 +155,11 @@ class ControllerSettings:
     reference_anchor: str = _spec("robot", "-", "robot: the reference starts at the pose the "
                                   "collection phase ends in; origin: as defined",
                                   choices=("robot", "origin"))
+    nmpc_model: str = _spec("nominal", "-", "the NMPC's velocity model: nominal (the lags "
+                            "model_tau_v, model_tau_omega), identified (lags, gains, offsets "
+                            "and input delays fitted to the collection data by least "
+                            "squares), true (the simulated plant's own model: offline only)",
+                            choices=("nominal", "identified", "true"))
     model_tau_v: float = _spec(0.3, "s", "tau_v of the NMPC model (nmpc only: assumed "
                                "known)", low=0.0, low_open=True)
     model_tau_omega: float = _spec(0.2, "s", "tau_omega of the NMPC model (nmpc only)",
@@ -254,6 +261,48 @@ class SimSettings:
                              low=0.0, low_open=True, writable=True)
     initial_pose: list[float] = _spec([0.0, 0.0, 0.0], "m, m, rad", "start (p_x, p_y, theta)",
                                length=3)
+    plant: str = _spec("lag", "-", "the simulated robot: lag (the paper's first-order "
+                       "velocity lags), delay (lags behind an input delay), second_order "
+                       "(an underdamped drive), deadband_drag (deadband, gain and quadratic "
+                       "drag), slip (speed-dependent turning slip), payload (slower lags), "
+                       "mujoco (a physics-simulated differential drive)",
+                       choices=("lag", "delay", "second_order", "deadband_drag", "slip",
+                                "payload", "mujoco"))
+    delay_steps: int = _spec(2, "samples", "delay plant: input delay in sample times Ts",
+                             low=0, high=50)
+    drive_frequency: list[float] = _spec([6.0, 8.0], "rad/s", "second_order plant: natural "
+                                         "frequency of the (v, omega) drives", low=0.0,
+                                         length=2, low_open=True)
+    drive_damping: list[float] = _spec([0.4, 0.4], "-", "second_order plant: damping ratio "
+                                       "of the (v, omega) drives", low=0.0, length=2,
+                                       low_open=True)
+    drive_gain: list[float] = _spec([1.2, 1.1], "-", "deadband_drag plant: steady-state gain "
+                                    "of (u_v, u_omega) past the deadband", low=0.0, length=2,
+                                    low_open=True)
+    deadband: list[float] = _spec([0.05, 0.05], "-", "deadband_drag plant: |u| below this "
+                                  "moves nothing", low=0.0, high=0.5, length=2)
+    drag: list[float] = _spec([0.6, 0.3], "s/m, s/rad", "deadband_drag plant: quadratic drag "
+                              "c in dv/dt = (g db(u) - v - c v|v|) / tau", low=0.0, length=2)
+    slip: list[float] = _spec([0.25, 1.5], "s/rad, s^2/m^2", "slip plant: (c_v, c_omega): the "
+                              "drive reaches u_v (1 - c_v |omega|) and u_omega / (1 + c_omega "
+                              "v^2)", low=0.0, length=2)
+    payload_scale: float = _spec(2.0, "-", "payload plant: the lags tau_v, tau_omega times "
+                                 "this", low=0.0, low_open=True)
+    mujoco_robot: str = _spec("jackal", "-", "mujoco plant: the packaged model, turtlebot3 "
+                              "(~1 kg) or jackal (~16 kg)",
+                              choices=("turtlebot3", "jackal"))
+    mujoco_timestep: float = _spec(0.002, "s", "mujoco plant: physics time step "
+                                   "(implicitfast)", low=0.0001, high=0.005)
+    push: list[float] = _spec([0.0, 0.0, 0.0, 0.0], "s, s, N, N", "mujoco plant: an external "
+                              "force on the chassis: start (plant time), duration, world "
+                              "(f_x, f_y); duration 0: none", length=4)
+    slippery_patch: list[float] = _spec([0.0, 0.0, 0.0, 0.0, 1.0], "m, m, m, m, -",
+                                        "mujoco plant: a region (x_min, y_min, x_max, y_max) "
+                                        "where the wheels' friction is scaled by the last "
+                                        "value; an empty region: none", length=5)
+    weak_motor: list[float] = _spec([0.0, 1.0], "s, -", "mujoco plant: from this plant time "
+                                    "on, the left wheel's force limit times the second value "
+                                    "(1: none)", length=2)
     u_min: list[float] = _spec([-1.0, -1.0], "-", "commands are clipped to [u_min, u_max]",
                                length=2)
     u_max: list[float] = _spec([1.0, 1.0], "-", "upper clip of (u_v, u_omega)", length=2)
@@ -502,8 +551,10 @@ def kinematics_rule(settings: ControllerSettings) -> str:
 def reduced_rank(settings: ControllerSettings) -> int:
     """Rank r of the reduced form: ``hankel_rank``, or by default (``hankel_rank: 0``):
 
-    - KiDeePC: ``m L + n + 1`` (n = 2): the exact rank of ``[H_u; H_xdyn; 1']`` for the LTI
-      velocity dynamics, so the reduced problem equals the full one on noise-free data.
+    - KiDeePC: ``m L + p (T_ini + 1) + 1``, the regressors of its regression basis (every
+      input, the initial window's velocities, the 1); the basis keeps ``m L + n + 1`` of
+      these directions, the order n chosen from the data (n >= 2), see
+      :meth:`~kideepc_ros.core.data.HankelBasis._set_regression_basis`.
     - DeePC: ``1.3 (m L + n + 1)`` (n = 5), at most the number of columns. The full-state
       system is nonlinear (the poses), its Hankel has no exact low rank. Measured (1000
       tracking steps, noise-free, basis tracking on): r = 76 (the LTI bound) 1.34 m,
@@ -513,7 +564,7 @@ def reduced_rank(settings: ControllerSettings) -> int:
         return settings.hankel_rank
     if settings.method == "deepc":
         return min(round(1.3 * (2 * settings.window + 5 + 1)), hankel_shape(settings)[1])
-    return 2 * settings.window + 2 + 1
+    return 2 * settings.window + 2 * (settings.t_ini + 1) + 1
 
 
 def validate(settings: Any) -> Any:
@@ -539,6 +590,8 @@ def validate(settings: Any) -> Any:
         if settings.method != "nmpc" and settings.hankel_form == "reduced":
             rows, columns = hankel_shape(settings)
             rank = reduced_rank(settings)
+            if not settings.hankel_rank and settings.method == "kideepc":
+                rank = 2 * settings.window + 2 + 1  # fewest the data-chosen order keeps
             if rank > min(rows, columns):
                 raise ConfigError(
                     f"parameter 'hankel_rank' = {rank} must be <= {min(rows, columns)} "

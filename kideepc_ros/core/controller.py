@@ -20,8 +20,9 @@ import numpy as np
 from .config import ControllerSettings, pe_order
 from .data import ColumnWindow, SlidingWindow, pe_rank
 from .excitation import multisine
+from .identification import ArxModel, fit_arx
 from .model import N_INPUT, N_KIN, N_STATE
-from .problems import StepData, build_problem
+from .problems import StepData, TrueModel, build_problem
 from .reference import TimedPath, builtin_reference
 from .solvers import BufferedFunction, SolveResult, build_solver
 from .trace import Phase
@@ -90,10 +91,11 @@ class RecedingHorizonController:
             ``reference_anchor = robot`` it is placed at the pose where tracking starts.
     """
 
-    def __init__(self, settings: ControllerSettings, reference: TimedPath | None = None) -> None:
+    def __init__(self, settings: ControllerSettings, reference: TimedPath | None = None,
+                 truth: TrueModel | None = None) -> None:
         self.settings = settings
         start = time.perf_counter()
-        self.problem = build_problem(settings)
+        self.problem = build_problem(settings, truth)
         self.solver = build_solver(self.problem, settings.solver, settings.qp_solver,
                                    settings.max_iterations, settings.max_solve_time,
                                    settings.rti_hessian)
@@ -139,6 +141,8 @@ class RecedingHorizonController:
         self.rest_skips = 0
         """Tracking pairs not pushed into the data window: repeats of rest."""
         self._last_pushed_resting = False
+        self.identified: ArxModel | None = None
+        """The identified NMPC's model, once fitted."""
 
     # ----------------------------------------------------------------------------- inputs
     def set_reference(self, reference: TimedPath, anchor: bool = False) -> None:
@@ -297,6 +301,9 @@ class RecedingHorizonController:
 
     def _start_tracking(self, state: np.ndarray) -> None:
         self.phase = TRACKING
+        if self.problem.model is not None:  # the identified NMPC: fit the collection
+            self.identified = fit_arx(self.data.inputs, self.data.states[:, N_KIN:])
+            self.problem.model.values = self.identified.parameters()
         self.reference = (self._base_reference.anchored(self._anchor_pose(state))
                           if self._anchor else self._base_reference)
         self._reference_start = 0

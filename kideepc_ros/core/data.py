@@ -246,6 +246,14 @@ class HankelBasis:
         self._count: int | None = None
         self._first: np.ndarray | None = None
         self._since_refresh = 0
+        self._phi: np.ndarray | None = None
+        self._ridge_rr = 0.0
+        self.min_rank = rank
+        """Fewest basis directions the regression keeps (the order estimate's floor)."""
+        self.kept = rank
+        """Basis directions kept: ``m L + n + 1`` with the order n estimated from the data."""
+        self.residual_variance = float("nan")
+        """Per-row residual variance of the regression at its last fit from data."""
         metric_kernel.warm_up()
 
     # ------------------------------------------------------------------------- data
@@ -432,36 +440,48 @@ class HankelBasis:
         if gated:
             # The eigenvalues alone for the gate (about 2.5x cheaper than with the vectors,
             # measured at 141 rows): most refreshes in tracking are refused.
+            rank = self.kept if self.regressor_rows is not None else self.rank
             values = np.linalg.eigvalsh(self.gram)[::-1]
-            below = values[self.rank] if values.size > self.rank else 0.0
-            self.last_gap = values[self.rank - 1] / max(below, 1e-300)
+            below = values[rank] if values.size > rank else 0.0
+            self.last_gap = values[rank - 1] / max(below, 1e-300)
             if self.last_gap < self.gap:
                 return False
         if self.regressor_rows is not None:
-            self._set_regression_basis()  # needs no eigenvectors of G
-        else:
-            values, vectors = np.linalg.eigh(self.gram)
-            order = np.argsort(values)[::-1][: self.rank]
-            self._set_basis(vectors[:, order], values[order])
+            self._set_regression_basis(prior=gated)
+            return True
+        values, vectors = np.linalg.eigh(self.gram)
+        order = np.argsort(values)[::-1][: self.rank]
+        self._set_basis(vectors[:, order], values[order])
         return True
 
-    def _set_regression_basis(self) -> None:
-        """The graph of the least-squares predictor as the basis (``regressor_rows``).
+    def _set_regression_basis(self, prior: bool = False) -> None:
+        """The graph of the ridge least-squares predictor as the basis (``regressor_rows``).
 
-        With R the regressor rows of g and X the others, the data's least-squares map is
-        ``Phi = G[X, R] G[R, R]^-1`` (from the Gram matrix alone); the basis spans
-        ``{g : g[R] = r, g[X] = Phi r}``. Only the regressors' noise biases ``Phi``; a
-        principal-component basis mixes the noise of every state row into the weakly
-        excited directions.
+        With R the regressor rows of g and X the others, the data's map is
+        ``Phi = (G[X, R] + rho Phi_0) (G[R, R] + rho I)^-1`` (from the Gram matrix alone),
+        ``rho`` the data's noise energy (:meth:`_noise_ridge`) and ``Phi_0`` the previous
+        map on a gated refresh (``prior``; zero at the first fit): directions the window
+        does not excite keep the old model. The graph ``{g : g[R] = r, g[X] = Phi r}`` is
+        rotated to the eigenvectors of ``M = B' G B`` and only the directions with more
+        energy than :data:`NOISE_MARGIN` times the noise are kept (at least
+        :attr:`min_rank`): the order the data shows, fixed at the first fit (:attr:`kept`).
         """
         gram, rows = self.gram, self.regressor_rows
         others = np.setdiff1d(np.arange(self.rows), rows)
         g_rr = gram[np.ix_(rows, rows)]
         g_xr = gram[np.ix_(others, rows)]
-        try:
-            phi = np.linalg.solve(g_rr, g_xr.T).T
-        except np.linalg.LinAlgError:
-            phi = g_xr @ np.linalg.pinv(g_rr)
+        values, vectors = np.linalg.eigh(g_rr)
+        values, vectors = values[::-1], vectors[:, ::-1]
+        self.regressor_spectrum = values
+        values = np.maximum(values, 0.0)
+        target = g_xr @ vectors
+        if not (prior and self._phi is not None):
+            self._ridge_rr = self._noise_ridge(gram, others, g_xr, values, vectors)
+        rho = self._ridge_rr
+        if prior and self._phi is not None:
+            target = target + rho * (self._phi @ vectors)
+        phi = (target / (values + rho)) @ vectors.T
+        self._phi = phi
         graph = np.zeros((self.rows, rows.size))
         graph[rows] = np.eye(rows.size)
         graph[others] = phi
@@ -469,7 +489,36 @@ class HankelBasis:
         metric = basis.T @ gram @ basis
         values, vectors = np.linalg.eigh(metric)
         order = np.argsort(values)[::-1]
-        self._set_basis(basis @ vectors[:, order], values[order])
+        values, basis = values[order], basis @ vectors[:, order]
+        if not prior:  # the order: the directions the data excites above its noise
+            noise = self.NOISE_MARGIN * float(gram[-1, -1]) * self.residual_variance
+            self.kept = int(np.clip(np.sum(values > max(noise, 0.0)), self.min_rank,
+                                    self.rank))
+        basis[:, self.kept:] = 0.0
+        values[self.kept:] = 0.0
+        self._set_basis(basis, values)
+
+    NOISE_MARGIN = 4.0
+    """A direction of the regression's basis is kept when the data's energy in it exceeds
+    this many times the noise energy ``C s^2`` (see :meth:`_noise_ridge`)."""
+
+    REGRESSOR_FLOOR = 1e-9
+    """Smallest ridge of the regression, relative to the regressors' largest eigenvalue."""
+
+    def _noise_ridge(self, gram: np.ndarray, others: np.ndarray, g_xr: np.ndarray,
+                     values: np.ndarray, vectors: np.ndarray) -> float:
+        """The ridge ``rho = C s^2`` of the regression, ``s^2`` the residual variance a
+        predicted row shows after the near-exact fit (measurement noise, and what a linear
+        predictor cannot explain): regressor directions the data excites less than its
+        noise are left to the prior (ridge regression; Hoerl & Kennard 1970)."""
+        floor = self.REGRESSOR_FLOOR * values[0]
+        coefficients = g_xr @ vectors / (values + floor)
+        explained = np.einsum("ij,ij->", coefficients, g_xr @ vectors)
+        residual = max(float(np.trace(gram[np.ix_(others, others)])) - explained, 0.0)
+        columns = float(gram[-1, -1])  # the affine row of ones: the number of columns
+        dof = max(columns - values.size, 1.0)
+        self.residual_variance = residual / (others.size * dof)
+        return max(columns * self.residual_variance, floor)
 
     def _track(self) -> bool:
         """One subspace-iteration step towards the leading eigenvectors of G, then the

@@ -2,7 +2,7 @@
 
 The same :class:`~kideepc_ros.core.supervisor.Supervisor` (and so the same
 :class:`~kideepc_ros.core.controller.RecedingHorizonController`) and the same
-:class:`~kideepc_ros.core.plant.SimulatedUGV` that the ROS nodes wrap, stepped in one process
+:class:`~kideepc_ros.core.plants.base.Plant` that the ROS nodes wrap, stepped in one process
 on a lock-stepped clock: each tick's odometry is stamped with the tick's time.
 """
 
@@ -17,7 +17,8 @@ import numpy as np
 from .config import ControllerSettings, SimSettings
 from .controller import RecedingHorizonController
 from .excitation import excitation_report
-from .plant import SimulatedUGV
+from .plants import drive_for, input_delay, make_plant
+from .problems import TrueModel
 from .reference import TimedPath
 from .supervisor import OdomSample, Supervisor
 from .trace import Phase, TickRecord, Trace
@@ -54,10 +55,12 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
     Returns:
         The run's trace: every tick's record, with the true plant state as ``truth``.
     """
-    if settings.kinematics == "auto":  # this plant is the paper's Euler-stepped one
-        settings = dataclasses.replace(settings, kinematics="euler")
-    supervisor = Supervisor(settings, RecedingHorizonController(settings, reference))
-    plant = SimulatedUGV(plant_settings)
+    if settings.kinematics == "auto":  # the analytic plants are Euler-stepped, as the paper's
+        settings = dataclasses.replace(settings, kinematics=(
+            "trapezoidal" if plant_settings.plant == "mujoco" else "euler"))
+    supervisor = Supervisor(settings, RecedingHorizonController(settings, reference,
+                                                                true_model(plant_settings)))
+    plant = make_plant(plant_settings)
     records: list[TickRecord] = []
     truth: list[np.ndarray] = []
     collection: list[np.ndarray] = []
@@ -79,6 +82,13 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
                 plant.set_lags(plant_change.tau_v, plant_change.tau_omega)
         plant.step(output.command)
     return run_trace(supervisor, records, truth, collection)
+
+
+def true_model(plant_settings: SimSettings) -> TrueModel | None:
+    """What the true-model NMPC knows of an analytic plant (None for the physics robot)."""
+    if plant_settings.plant == "mujoco":
+        return None
+    return TrueModel(drive_for(plant_settings), input_delay(plant_settings))
 
 
 def run_trace(supervisor: Supervisor, records: list[TickRecord], truth: list[np.ndarray],

@@ -57,11 +57,15 @@ Two forms of the Hankel methods (``hankel_form``):
   measured initial window lies outside the behaviour (the noise) instead of alpha absorbing
   it: that is why sigma's weight had to come down.
 
-  The basis: KiDeePC (``basis_estimate: auto`` = regression) uses the graph of the least-
-  squares predictor of the state rows from the inputs, the state at k = 0 and the 1 (rank
-  m L + n + 1 by construction; only the two noisy regressors bias it, where principal
-  components mix every state row's noise into the weakly excited directions); it is the
-  indirect (SPC-like) end of the same bridge. DeePC (pca) uses the leading eigenvectors of
+  The basis: KiDeePC (``basis_estimate: auto`` = regression) uses the graph of the ridge-
+  regularised least-squares predictor of the future velocity rows from every input, the
+  initial window's velocities (T_ini + 1 samples) and the 1: the subspace predictive
+  control (SPC) regressors (Favoreel, De Moor, Van Overschee 1999), so any plant whose
+  velocity dynamics have order <= T_ini per channel is represented, not only the paper's
+  first-order lags. Of that graph's ``m L + p (T_ini + 1) + 1`` directions the basis keeps
+  those the data excites above its noise, ``m L + n + 1`` with the order n read off the data
+  (:meth:`~kideepc_ros.core.data.HankelBasis._set_regression_basis`); it is the indirect
+  end of the same bridge. DeePC (pca) uses the leading eigenvectors of
   D D' with rank 1.3 (m L + n + 1) (measured, see :func:`~kideepc_ros.core.config.
   reduced_rank`) and follows its drifting subspace by one subspace-iteration step a slide.
 """
@@ -75,6 +79,7 @@ import numpy as np
 
 from .config import ControllerSettings, kinematics_rule, reduced_rank
 from .data import ColumnWindow, HankelBasis, hankel
+from .identification import MAX_DELAY
 from .model import (
     N_DYN,
     N_INPUT,
@@ -82,9 +87,19 @@ from .model import (
     N_STATE,
     UnicycleModel,
     VelocityLagDynamics,
+    f_kin,
     rollout_kinematics,
 )
+from .plants.analytic import Drive
 from .pose_residual import PoseResidual
+
+
+@dataclass(frozen=True)
+class TrueModel:
+    """What the true-model NMPC knows of the plant: its drive and input delay (samples)."""
+
+    drive: Drive
+    delay: int = 0
 
 
 @dataclass
@@ -151,6 +166,7 @@ class Problem:
     hankel_depth: int = 0
     lifted: ReducedStructure | None = None
     quadratic: ca.MX | None = None
+    model: ModelSlot | None = None
 
     @property
     def n_w(self) -> int:
@@ -494,13 +510,14 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
 
     # Regression basis: every row from the inputs, the state at k = 0 (the current
     # measurement's sample) and the affine 1: exactly m L + n + 1 regressors.
-    regressors = (np.concatenate([np.arange(N_INPUT * window), x_now, one])
-                  if settings.basis_estimate != "pca" and rank == 2 * window + N_DYN + 1
+    regressors = (np.concatenate([np.arange(N_INPUT * window), x_ini, one])
+                  if settings.basis_estimate != "pca" and rank == x_ini.size + 2 * window + 1
                   else None)
     basis = HankelBasis(window, window, np.arange(N_KIN, N_STATE), rank,
                         settings.basis_refresh, settings.basis_gap,
                         settings.basis_tracking == "on", np.concatenate([u_ini, one]),
                         regressors)
+    basis.min_rank = min(rank, 2 * window + N_DYN + 1)  # the order is at least x_dyn's
     structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl, nl_rows,
                                  lin_rows, lin_weights, con_rows, fill, pose)
 
@@ -620,14 +637,116 @@ def build_nmpc(settings: ControllerSettings) -> Problem:
                    np.zeros(N_INPUT * horizon), shift_decision=True)
 
 
+@dataclass
+class ModelSlot:
+    """The identified NMPC's model parameters, filled once the collection is identified
+    (:func:`~kideepc_ros.core.identification.fit_arx`); read by the problem's ``pack``."""
+
+    values: np.ndarray
+
+
+def build_model_nmpc(settings: ControllerSettings, drive: Drive | None = None,
+                     delay: int = 0) -> Problem:
+    """NMPC with a model other than the nominal lags: the true plant's or an identified one.
+
+    ``drive`` given: the true model, the plant's :class:`~kideepc_ros.core.plants.Drive`
+    behind ``delay`` samples, stepped exactly as the lock-stepped plant is (Euler of Ts); its
+    internal state at k = 0 is reconstructed from the last two measured samples
+    (:meth:`Drive.internal_state`). ``drive`` None: the identified ARX model
+    (:mod:`~kideepc_ros.core.identification`) whose parameters sit in ``p`` and are set
+    through :attr:`Problem.model` after the collection. Decision, cost and bounds are
+    :func:`build_nmpc`'s; poses by ``kinematics`` as there.
+    """
+    horizon, ts, lag = settings.horizon, settings.sample_time, MAX_DELAY
+    sqrt_q, sqrt_r = _weights(settings)
+    identified = drive is None
+    size = 2 if identified else drive.size
+    if not identified and delay > settings.t_ini:
+        raise ValueError(f"a {delay}-sample delay needs t_ini >= {delay}")
+    past = lag if identified else delay
+    w = ca.MX.sym("u", N_INPUT * horizon)
+    u_seq = ca.reshape(w, N_INPUT, horizon)
+    p_x0 = ca.MX.sym("x0", N_STATE)
+    p_internal = ca.MX.sym("internal", size - N_DYN)
+    p_past = ca.MX.sym("u_past", N_INPUT, past)  # u_{-past..-1}
+    n_model = 6 + 2 * (lag + 1)
+    p_model = ca.MX.sym("model", n_model if identified else 0)
+    p_ref = ca.MX.sym("ref", N_KIN, horizon)
+    p = ca.vertcat(p_x0, p_internal, ca.vec(p_past), p_model, ca.vec(p_ref))
+    inputs = ca.horzcat(p_past, u_seq)  # column j is u_{j - past}
+    internal = ca.vertcat(p_x0[N_KIN:], p_internal)
+    velocities = [internal[:N_DYN]]
+    for k in range(horizon):
+        if identified:
+            a, b, c = p_model[0:2], p_model[2:4], p_model[4:6]
+            weights = ca.reshape(p_model[6:], N_INPUT, lag + 1)
+            applied = sum(weights[:, j] * inputs[:, k + past - j] for j in range(lag + 1))
+            internal = a * internal + b * applied + c
+        else:
+            internal = drive.discrete(internal, inputs[:, k + past - delay], ts)
+        velocities.append(internal[:N_DYN])
+    x_dyn = ca.horzcat(*velocities)  # (2, N + 1), k = 0..N
+    rule = kinematics_rule(settings)
+    if rule == "euler":
+        poses = [p_x0[:N_KIN]]
+        for k in range(horizon):
+            poses.append(f_kin(poses[-1], x_dyn[:, k], ts))
+        poses = ca.horzcat(*poses[1:])
+    else:
+        poses = rollout_kinematics(p_x0[:N_KIN], x_dyn, ts, rule)[:, :horizon]
+    residual = ca.vertcat(ca.vec(ca.diag(sqrt_q) @ (poses - p_ref)),
+                          ca.vec(ca.diag(sqrt_r) @ u_seq))
+    constraints = ca.vec(x_dyn[:, 1:horizon])
+    lbg, ubg = _bound_rows(settings.x_dyn_min, settings.x_dyn_max, horizon - 1)
+    lbw, ubw = _bound_rows(settings.u_min, settings.u_max, horizon)
+    plan = ca.Function("plan", [w, p],
+                       [u_seq, x_dyn[:, :horizon], ca.horzcat(p_x0[:N_KIN], poses),
+                        ca.MX(0.0)], ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
+    slot = ModelSlot(np.zeros(n_model if identified else 0))
+    if identified:  # until identified: the nominal lags, no delay
+        slot.values = nominal_arx(settings).parameters(lag)
+
+    def pack(data: StepData) -> np.ndarray:
+        measured = data.past_states[-1]
+        extra = (np.zeros(0) if identified else
+                 drive.internal_state(data.past_states[-2, N_KIN:], measured[N_KIN:],
+                                      data.past_inputs[-1 - delay], ts))
+        return np.concatenate([measured, extra,
+                               data.past_inputs[data.past_inputs.shape[0] - past:].ravel(),
+                               slot.values, data.reference.ravel()])
+
+    problem = Problem("nmpc", w, p, residual, constraints, lbg, ubg, lbw, ubw, plan, pack,
+                      np.zeros(N_INPUT * horizon), shift_decision=True)
+    problem.model = slot if identified else None
+    return problem
+
+
+def nominal_arx(settings: ControllerSettings):
+    """The nominal lags (``model_tau_*``) as an ARX model: the identified NMPC's start."""
+    from .identification import ArxModel  # noqa: PLC0415
+
+    a = 1.0 - settings.sample_time / np.array([settings.model_tau_v, settings.model_tau_omega])
+    return ArxModel(a, 1.0 - a, np.zeros(2), np.zeros(2, int), np.zeros(2))
+
+
 BUILDERS = {"kideepc": build_kideepc, "deepc": build_deepc, "nmpc": build_nmpc}
 
 
 REDUCED_BUILDERS = {"kideepc": build_kideepc_reduced, "deepc": build_deepc_reduced}
 
 
-def build_problem(settings: ControllerSettings) -> Problem:
-    """The problem of ``settings.method`` (in ``settings.hankel_form``), built once."""
+def build_problem(settings: ControllerSettings, truth: TrueModel | None = None) -> Problem:
+    """The problem of ``settings.method`` (in ``settings.hankel_form``), built once.
+
+    ``truth``: the plant's drive and input delay, for ``nmpc_model: true`` (required then).
+    """
+    if settings.method == "nmpc" and settings.nmpc_model == "identified":
+        return build_model_nmpc(settings)
+    if settings.method == "nmpc" and settings.nmpc_model == "true":
+        if truth is None:
+            raise ValueError("nmpc_model: true needs the plant's model (only the offline "
+                             "tools and ugv_sim know it)")
+        return build_model_nmpc(settings, truth.drive, truth.delay)
     if settings.hankel_form == "reduced" and settings.method in REDUCED_BUILDERS:
         return REDUCED_BUILDERS[settings.method](settings)
     return BUILDERS[settings.method](settings)

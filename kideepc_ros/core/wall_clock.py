@@ -6,7 +6,7 @@ odometry at its own rate, the controller ticks on a timer that a loaded computer
 and a command acts from the moment it arrives. :func:`run_wall_clock` replays exactly that,
 deterministically, from a :class:`TimingModel` (seeded): the same
 :class:`~kideepc_ros.core.supervisor.Supervisor` and the same
-:class:`~kideepc_ros.core.plant.SimulatedUGV` (moved with :meth:`~SimulatedUGV.advance_held`)
+:class:`~kideepc_ros.core.plants.base.Plant` (moved with its ``advance_held``)
 as the ``controller`` and ``ugv_sim`` nodes on the wall clock, so a timing effect seen there
 can be reproduced, studied and tested here in seconds.
 
@@ -29,7 +29,7 @@ import numpy as np
 from .config import ControllerSettings, SimSettings
 from .controller import RecedingHorizonController
 from .experiment import run_trace
-from .plant import HeldCommand, SimulatedUGV
+from .plants import HeldCommand, make_plant
 from .reference import TimedPath
 from .supervisor import OdomSample, Supervisor
 from .trace import Phase, TickRecord, Trace
@@ -140,7 +140,7 @@ def run_wall_clock(settings: ControllerSettings, plant_settings: SimSettings, st
     duration = (settings.data_length + 2 * settings.t_ini + steps + 40) * period
     delays = _Delays(timing, duration)
     supervisor = Supervisor(settings, RecedingHorizonController(settings, reference))
-    plant = SimulatedUGV(plant_settings)
+    plant = make_plant(plant_settings)
     command = HeldCommand(plant_settings.cmd_timeout)
 
     # Events (time, order, kind, payload); at equal times odometry arrives before a tick runs.

@@ -2,7 +2,7 @@
 
 Each scenario starts the controller as a child process in a leased, localhost-only domain
 (:mod:`.domain`, :mod:`.processes`) and drives it from an in-process rclpy probe node, as a
-robot driver would: the probe integrates a :class:`~kideepc_ros.core.plant.SimulatedUGV`
+robot driver would: the probe integrates a :class:`~kideepc_ros.core.plants.base.Plant`
 with the ``cmd_vel`` it receives and publishes its odometry at :data:`ODOM_RATE` Hz, stamped
 from its own (wall) clock; the fault is injected into that odometry (or on the reference
 topic, the parameter service, the process). The probe records every ``cmd_vel`` Twist and
@@ -44,7 +44,7 @@ from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.config import load_controller_settings, load_sim_settings, min_data_length
-from ..core.plant import SimulatedUGV
+from ..core.plants import make_plant
 from ..core.trace import STATUS_NAME, TickRecord
 from ..nodes import messages
 from . import processes
@@ -166,7 +166,7 @@ class Rig:
         self.reference_pub = self.node.create_publisher(PathMsg, "/controller/reference", 10)
         # The plant and its odometry.
         self.sim = load_sim_settings()
-        self.plant = SimulatedUGV(self.sim)
+        self.plant = make_plant(self.sim)
         self.held = np.zeros(2)
         self.held_at = -math.inf
         self._plant_time = time.monotonic()

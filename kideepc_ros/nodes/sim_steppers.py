@@ -32,7 +32,7 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ..core.config import SimSettings
-from ..core.plant import HeldCommand, SimulatedUGV
+from ..core.plants import HeldCommand, Plant
 from . import messages
 
 START_WAIT = 10.0
@@ -47,7 +47,7 @@ class SimNode(Protocol):
     """What a stepper needs of the ``ugv_sim`` node (an rclpy Node with these)."""
 
     settings: SimSettings
-    plant: SimulatedUGV
+    plant: Plant
     command: HeldCommand
     odom_pub: object
     cmd_sub: object

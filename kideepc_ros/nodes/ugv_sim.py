@@ -1,4 +1,4 @@
-"""Node ``ugv_sim``: the paper's UGV (:class:`~kideepc_ros.core.plant.SimulatedUGV`) on ROS.
+"""Node ``ugv_sim``: a simulated UGV (``plant``: :mod:`kideepc_ros.core.plants`) on ROS.
 
 Publishes ``nav_msgs/Odometry`` on ``odom`` (frame ``odom``, child ``base_link``) and applies
 the ``geometry_msgs/Twist`` (``TwistStamped`` with ``stamped_commands``) received on
@@ -20,7 +20,7 @@ from nav_msgs.msg import Odometry
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from ..core.config import SimSettings
-from ..core.plant import HeldCommand, SimulatedUGV
+from ..core.plants import HeldCommand, make_plant
 from . import messages, realtime
 from .common import accept_writable, autostart, declare_settings, keep_use_sim_time, run_node
 from .sim_steppers import LockstepPlant, RealTimePlant, plant_stepper
@@ -45,7 +45,7 @@ class UgvSimNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Build the plant, the odometry publisher, the command subscription, the stepper."""
         s = self.settings
-        self.plant = SimulatedUGV(s)
+        self.plant = make_plant(s)
         self._pose_std = np.asarray(s.pose_noise_std)
         self._twist_std = np.asarray(s.twist_noise_std)
         self.command = HeldCommand(s.cmd_timeout)
@@ -56,7 +56,8 @@ class UgvSimNode(LifecycleNode):
         if s.clock_mode == "wall":
             realtime.apply(self, s.realtime_priority)
         self.get_logger().info(
-            f"UGV sim: Ts={s.sample_time} s, tau_v={s.tau_v} s, tau_omega={s.tau_omega} s, "
+            f"UGV sim: plant {s.plant}, Ts={s.sample_time} s, tau_v={s.tau_v} s, "
+            f"tau_omega={s.tau_omega} s, "
             f"clock {s.clock_mode}, cmd_timeout {s.cmd_timeout} s")
         return SUCCESS
 
@@ -97,7 +98,11 @@ class UgvSimNode(LifecycleNode):
         self.settings = settings
         if self.stepper is not None:  # configured
             self.stepper.sync()  # the time before the change ran with the old lags
-            self.plant.set_lags(settings.tau_v, settings.tau_omega)
+            try:
+                self.plant.set_lags(settings.tau_v, settings.tau_omega)
+            except ValueError as error:  # a plant without lags: say so, keep running
+                self.get_logger().warning(f"tau_v/tau_omega not applied: {error}")
+                return
         self.get_logger().info(f"plant lags now tau_v={settings.tau_v} s, "
                                f"tau_omega={settings.tau_omega} s")
 

@@ -1,0 +1,120 @@
+"""The analytic plant family: each drive's response, the lock-step against the wall clock,
+the delay, and the true-model and identified NMPC built on them."""
+
+import numpy as np
+import pytest
+
+from kideepc_ros.core.config import load_controller_settings, load_sim_settings
+from kideepc_ros.core.experiment import run_closed_loop
+from kideepc_ros.core.identification import fit_arx
+from kideepc_ros.core.metrics import summarize
+from kideepc_ros.core.plants import DrivePlant, LagPlant, make_plant
+
+pytestmark: list = []  # fast tier: no ROS, no install
+
+ANALYTIC = ("lag", "delay", "second_order", "deadband_drag", "slip", "payload")
+
+
+def settings(plant: str, **overrides):
+    return load_sim_settings(overrides={"plant": plant, **overrides})
+
+
+@pytest.mark.parametrize("plant", ANALYTIC)
+def test_every_plant_settles_near_its_command_and_moves_forward(plant):
+    robot = make_plant(settings(plant))
+    for _ in range(200):  # 10 s
+        robot.step(np.array([0.5, 0.0]))
+    x, y, theta, v, omega = robot.state
+    assert 0.3 < v < 0.7 and abs(omega) < 1e-9 and abs(y) < 1e-9 and theta == 0.0
+    assert x > 2.0  # it drove forward for 10 s
+    assert robot.time == pytest.approx(10.0)
+
+
+def test_the_paper_plant_is_the_euler_lag_exactly():
+    robot = make_plant(settings("lag"))
+    assert isinstance(robot, LagPlant)
+    robot.step(np.array([1.0, 0.5]))
+    robot.step(np.array([1.0, 0.5]))
+    ts, tau_v, tau_w = 0.05, 0.3, 0.2
+    v1, w1 = ts / tau_v, 0.5 * ts / tau_w
+    np.testing.assert_allclose(robot.state, [ts * v1, 0.0, ts * w1, v1 + ts * (1 - v1) / tau_v,
+                                             w1 + ts * (0.5 - w1) / tau_w], atol=1e-15)
+
+
+def test_delay_holds_the_command_back_d_samples_on_both_clocks():
+    sim = settings("delay", delay_steps=2)
+    lock = make_plant(sim)
+    lock.step(np.array([1.0, 0.0]))
+    lock.step(np.array([1.0, 0.0]))
+    assert lock.state[3] == 0.0  # the command has not reached the drive yet
+    lock.step(np.array([1.0, 0.0]))
+    assert lock.state[3] > 0.0
+    wall = make_plant(sim)
+    wall.advance(0.099, np.array([1.0, 0.0]))
+    assert wall.state[3] == 0.0 and wall.state[0] == 0.0
+    wall.advance(0.05, np.array([1.0, 0.0]))
+    assert wall.state[3] > 0.0
+
+
+@pytest.mark.parametrize("plant", ("second_order", "deadband_drag", "slip"))
+def test_wall_clock_integration_agrees_with_the_lock_step(plant):
+    """The wall clock integrates the same ODE finely; the Euler lock-step is close to it."""
+    lock, wall = make_plant(settings(plant)), make_plant(settings(plant))
+    u = np.array([0.6, 0.7])
+    for _ in range(100):
+        lock.step(u)
+    for piece in np.full(100 * 5, 0.01):
+        wall.advance(piece, u)
+    assert wall.time == pytest.approx(5.0)
+    np.testing.assert_allclose(wall.state[3:], lock.state[3:], atol=0.03)
+    assert np.hypot(*(wall.state[:2] - lock.state[:2])) < 0.05
+
+
+def test_second_order_drive_overshoots_and_deadband_swallows_small_commands():
+    drive = make_plant(settings("second_order"))
+    speeds = [drive.step(np.array([0.5, 0.0]))[3] for _ in range(60)]
+    assert max(speeds) > 0.55 and abs(speeds[-1] - 0.5) < 0.01  # underdamped
+    dead = make_plant(settings("deadband_drag", deadband=[0.1, 0.1]))
+    for _ in range(40):
+        dead.step(np.array([0.08, -0.09]))
+    assert dead.state[3] == 0.0 and dead.state[4] == 0.0
+
+
+def test_slip_turns_less_at_speed():
+    slow, fast = make_plant(settings("slip")), make_plant(settings("slip"))
+    for _ in range(100):
+        slow.step(np.array([0.1, 0.5]))
+        fast.step(np.array([0.9, 0.5]))
+    assert fast.state[4] < 0.7 * slow.state[4]
+
+
+def test_lags_change_only_on_the_lag_plants():
+    make_plant(settings("payload")).set_lags(0.5, 0.5)
+    with pytest.raises(ValueError, match="no velocity lags"):
+        make_plant(settings("slip")).set_lags(0.5, 0.5)
+    assert isinstance(make_plant(settings("slip")), DrivePlant)
+
+
+def test_identification_finds_the_delay_and_the_lag():
+    robot = make_plant(settings("delay", delay_steps=2))
+    rng = np.random.default_rng(3)
+    inputs = rng.uniform(-1.0, 1.0, (400, 2))
+    states = np.array([robot.state[3:].copy() for u in inputs if robot.step(u) is not None])
+    states = np.vstack([np.zeros(2), states[:-1]])  # (u_k, x_k): the state u_k met
+    model = fit_arx(inputs, states)
+    np.testing.assert_array_equal(model.delay, [2, 2])
+    np.testing.assert_allclose(model.a, [1 - 0.05 / 0.3, 1 - 0.05 / 0.2], atol=1e-9)
+    np.testing.assert_allclose(model.b, [0.05 / 0.3, 0.05 / 0.2], atol=1e-9)
+
+
+@pytest.mark.parametrize("plant", ("delay", "second_order"))
+def test_true_model_nmpc_and_kideepc_track_plants_of_other_order(plant):
+    """The true model is the bound; KiDeePC learns the plant's order from the data."""
+    sim = settings(plant)
+    true = summarize(run_closed_loop(
+        load_controller_settings(overrides={"method": "nmpc", "nmpc_model": "true"}), sim, 400))
+    learnt = summarize(run_closed_loop(load_controller_settings(), sim, 400))
+    assert true["solver_failures"] == 0 and learnt["solver_failures"] == 0
+    assert true["mean_error_m"] < 0.006
+    assert learnt["mean_error_m"] < 1.25 * true["mean_error_m"]
+    assert learnt["max_error_m"] < 5.0 * learnt["mean_error_m"]
