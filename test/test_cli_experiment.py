@@ -118,7 +118,7 @@ def test_sweep_writes_a_table_and_a_plot(tmp_path):
     assert quiet["std_error_m"] == 0.0  # no noise: every seed runs the same loop
     assert noisy["std_error_m"] > 0.0 and noisy["vs_nmpc"] == 1.0
     assert (out / "sweep.png").stat().st_size > 10_000
-    assert "| nmpc | 0.01 | 0.01 |" in (out / "sweep.md").read_text()
+    assert "| lag | 40 | nmpc | 0.01 | 0.01 |" in (out / "sweep.md").read_text()
 
 
 def test_bench_sweep_fits_growth_and_plots(tmp_path):

@@ -17,6 +17,7 @@ from tqdm import tqdm
 from ..core.config import (
     ConfigError,
     ControllerSettings,
+    SimSettings,
     choices,
     load_controller_settings,
     load_sim_settings,
@@ -69,6 +70,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "(default: the packaged config/controller.yaml)")
     parser.add_argument("--sim-config", type=Path, help="ugv_sim params YAML "
                         "(default: the packaged config/ugv_sim.yaml)")
+    parser.add_argument("--plant", choices=choices(SimSettings, "plant"),
+                        help="override the ugv_sim 'plant' (the simulated robot)")
     parser.add_argument("--seed", type=non_negative_int,
                         help="seed of the excitation and the noise")
     parser.add_argument("--out", type=Path, default=Path("runs/experiment"),
@@ -188,8 +191,10 @@ def run(args: argparse.Namespace) -> int:
         overrides["reference"] = args.reference
     if args.seed is not None:
         overrides["excitation_seed"] = args.seed
-    plant = load_sim_settings(args.sim_config, {"noise_seed": args.seed}
-                              if args.seed is not None else None)
+    sim_overrides: dict = {} if args.seed is None else {"noise_seed": args.seed}
+    if args.plant:
+        sim_overrides["plant"] = args.plant
+    plant = load_sim_settings(args.sim_config, sim_overrides)
     settings = {m: load_controller_settings(args.config, {**overrides, "method": m})
                 for m in methods}
     reference = None

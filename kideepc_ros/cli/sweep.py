@@ -1,8 +1,10 @@
-"""``kideepc sweep``: methods x odometry-noise levels x seeds, offline, in parallel processes.
+"""``kideepc sweep``: plants x methods x loop periods x noise levels x seeds, offline, in parallel.
 
 Each run is ``kideepc experiment``'s closed loop (the same supervisor, controller and plant)
-with the plant's odometry noise set to the level's standard deviations and the seed as the
-noise seed (the excitation stays the configured one, so every run collects the same input).
+on the named plant, with the plant's odometry noise set to the level's standard deviations
+and the seed as the noise seed (the excitation stays the configured one, so every run
+collects the same input). A method is ``kideepc``, ``kideepc/full`` (the paper's full
+Hankel form), ``deepc``, ``nmpc`` (= ``nmpc/nominal``), ``nmpc/identified`` or ``nmpc/true``.
 The error is measured on the true position. Writes ``DIR/sweep.json`` (every run),
 ``DIR/sweep.md`` (per method and level: mean error over the seeds, its spread, the worst seed,
 failures) and ``DIR/sweep.png`` (mean error against noise, the NMPC under the same noise drawn
@@ -21,10 +23,21 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from ..core.config import ConfigError, ControllerSettings, choices
+from ..core.config import ConfigError, SimSettings, choices
 from .common import HelpFormatter, no_progress, plain, positive_int, write_json
 
 DEFAULT_LEVELS = "0:0,0.002:0.005,0.01:0.01"
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "kideepc": {"method": "kideepc"},
+    "kideepc/full": {"method": "kideepc", "hankel_form": "full"},
+    "deepc": {"method": "deepc"},
+    "nmpc": {"method": "nmpc", "nmpc_model": "nominal"},
+    "nmpc/nominal": {"method": "nmpc", "nmpc_model": "nominal"},
+    "nmpc/identified": {"method": "nmpc", "nmpc_model": "identified"},
+    "nmpc/true": {"method": "nmpc", "nmpc_model": "true"},
+}
+"""Method names of ``--methods`` -> the controller parameters they set."""
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -33,8 +46,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "sweep", help="methods x noise levels x seeds offline, in parallel, with a table "
         "and a plot", description=plain(__doc__), formatter_class=HelpFormatter)
     parser.add_argument("--methods", default="kideepc,nmpc",
-                        help="comma-separated methods (" + ", ".join(
-                            choices(ControllerSettings, "method")) + ")")
+                        help="comma-separated methods (" + ", ".join(VARIANTS) + ")")
+    parser.add_argument("--plants", default="lag",
+                        help="comma-separated plants (" + ", ".join(plant_names())
+                        + "; mujoco is mujoco/jackal)")
+    parser.add_argument("--periods", default="40",
+                        help="comma-separated reference loop periods (s)")
     parser.add_argument("--noise", default=DEFAULT_LEVELS, metavar="POSE:TWIST,...",
                         help="noise levels: pose std (m, m and rad alike) and twist std "
                         "(m/s, rad/s alike) of the odometry")
@@ -71,28 +88,31 @@ def one_run(job: dict[str, Any]) -> dict[str, Any]:
     from ..core.experiment import run_closed_loop
     from ..core.metrics import summarize
 
-    settings = load_controller_settings(job["config"], {"method": job["method"]})
+    settings = load_controller_settings(job["config"], {
+        **VARIANTS[job["method"]], "reference_period": job["period"]})
     pose, twist = job["level"]
     plant = load_sim_settings(job["sim_config"], {
         "pose_noise_std": [pose, pose, pose], "twist_noise_std": [twist, twist],
-        "noise_seed": job["seed"]})
+        "noise_seed": job["seed"], **plant_overrides(job["plant"])})
     summary = summarize(run_closed_loop(settings, plant, job["steps"]))
     keep = ("mean_error_m", "max_error_m", "solver_failures", "mean_abs_du", "solve_ms",
             "work_ms")
-    return {"method": job["method"], "pose_std": pose, "twist_std": twist,
+    return {"plant": job["plant"], "period": job["period"], "method": job["method"],
+            "pose_std": pose, "twist_std": twist,
             "seed": job["seed"], **{key: summary[key] for key in keep}}
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the sweep; 0 when every run finished."""
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    unknown = sorted(set(methods) - set(choices(ControllerSettings, "method")))
-    if unknown or not methods:
-        raise ConfigError(f"--methods: unknown {', '.join(unknown) or '(none given)'}")
+    methods = _names(args.methods, "--methods", VARIANTS)
+    plants = _names(args.plants, "--plants", plant_names())
+    periods = _periods(args.periods)
     levels = parse_levels(args.noise)
-    jobs = [{"method": m, "level": level, "seed": seed, "steps": args.steps,
-             "config": args.config, "sim_config": args.sim_config}
-            for m in methods for level in levels for seed in range(args.seeds)]
+    jobs = [{"plant": plant, "period": period, "method": m, "level": level, "seed": seed,
+             "steps": args.steps, "config": args.config, "sim_config": args.sim_config}
+            for plant in plants for period in periods for m in methods for level in levels
+            for seed in range(args.seeds)
+            if not (m == "nmpc/true" and plant.startswith("mujoco"))]  # no closed form
     one_run(dict(jobs[0], steps=1))  # a bad configuration fails here, once, not per worker
     rows = []
     with ProcessPoolExecutor(args.jobs, mp_context=get_context("spawn")) as pool, \
@@ -100,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
         for future in as_completed([pool.submit(one_run, job) for job in jobs]):
             rows.append(future.result())
             bar.update(1)
-    rows.sort(key=lambda r: (methods.index(r["method"]), r["pose_std"], r["twist_std"],
+    rows.sort(key=lambda r: (plants.index(r["plant"]), periods.index(r["period"]),
+                             methods.index(r["method"]), r["pose_std"], r["twist_std"],
                              r["seed"]))
     table = aggregate(rows)
     report = {"steps": args.steps, "seeds": args.seeds, "levels": levels, "runs": rows,
@@ -115,24 +136,64 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def plant_names() -> list[str]:
+    """The ``--plants`` names: every ``plant`` choice, and ``mujoco/<robot>``."""
+    return [*choices(SimSettings, "plant"),
+            *(f"mujoco/{robot}" for robot in choices(SimSettings, "mujoco_robot"))]
+
+
+def plant_overrides(name: str) -> dict[str, str]:
+    """The ugv_sim parameters a ``--plants`` name sets."""
+    plant, _, robot = name.partition("/")
+    return {"plant": plant, **({"mujoco_robot": robot} if robot else {})}
+
+
+def _names(text: str, option: str, known) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = sorted(set(names) - set(known))
+    if unknown or not names:
+        raise ConfigError(f"{option}: unknown {', '.join(unknown) or '(none given)'}; "
+                          f"known: {', '.join(known)}")
+    return names
+
+
+def _periods(text: str) -> list[float]:
+    try:
+        periods = [float(p) for p in text.split(",") if p.strip()]
+    except ValueError as error:
+        raise ConfigError(f"--periods: {text!r} is not a list of numbers") from error
+    if not periods or not all(p > 0.0 and np.isfinite(p) for p in periods):
+        raise ConfigError(f"--periods: {text!r}: periods must be > 0 s")
+    return periods
+
+
 def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per method and noise level: mean, std and max of the seeds' mean errors, failures."""
+    """Per plant, period, method and noise level: mean, std and max of the seeds' mean
+    errors, the worst max error, failures; ``vs_nmpc`` against the true-model NMPC of the
+    same cell where run, else the nominal one."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for row in rows:
-        groups.setdefault((row["method"], row["pose_std"], row["twist_std"]), []).append(row)
+        key = (row.get("plant", "lag"), row.get("period", 40.0), row["method"],
+               row["pose_std"], row["twist_std"])
+        groups.setdefault(key, []).append(row)
     table = []
-    for (method, pose, twist), runs in groups.items():
+    for (plant, period, method, pose, twist), runs in groups.items():
         errors = np.array([r["mean_error_m"] for r in runs], dtype=float)
-        table.append({"method": method, "pose_std": pose, "twist_std": twist,
+        table.append({"plant": plant, "period": period, "method": method,
+                      "pose_std": pose, "twist_std": twist,
+                      "max_error_m": float(max(r["max_error_m"] for r in runs)),
                       "runs": len(runs), "mean_error_m": float(np.mean(errors)),
                       "std_error_m": float(np.std(errors)),
                       "worst_seed_error_m": float(np.max(errors)),
                       "solver_failures": int(sum(r["solver_failures"] for r in runs)),
                       "mean_abs_du": float(np.mean([r["mean_abs_du"] for r in runs]))})
-    bound = {(t["pose_std"], t["twist_std"]): t["mean_error_m"] for t in table
-             if t["method"] == "nmpc"}
+    def cell(t: dict[str, Any]) -> tuple:
+        return t["plant"], t["period"], t["pose_std"], t["twist_std"]
+
+    bound = {cell(t): t["mean_error_m"] for t in table if t["method"] == "nmpc"}
+    bound.update({cell(t): t["mean_error_m"] for t in table if t["method"] == "nmpc/true"})
     for entry in table:
-        reference = bound.get((entry["pose_std"], entry["twist_std"]))
+        reference = bound.get(cell(entry))
         entry["vs_nmpc"] = (entry["mean_error_m"] / reference if reference else None)
     return table
 
@@ -140,43 +201,52 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def markdown(table: list[dict[str, Any]], steps: int, seeds: int) -> str:
     """The sweep as a markdown table."""
     lines = [f"{steps} tracking steps a run, {seeds} noise seeds a level; error on the true "
-             "position; 'vs NMPC' = mean error / the NMPC's (true model) under the same noise.",
-             "", "| method | pose std [m, rad] | twist std [m/s, rad/s] | mean error [m] | "
-             "spread (std) [m] | worst seed [m] | failures | mean abs Δu | vs NMPC |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "position; 'vs NMPC' = mean error / the true-model NMPC's (nmpc/true) in the "
+             "same cell, where run, else the nominal NMPC's.",
+             "", "| plant | loop [s] | method | pose std [m, rad] | twist std [m/s, rad/s] | "
+             "mean error [m] | spread (std) [m] | worst seed [m] | max error [m] | failures "
+             "| mean abs Δu | vs NMPC |",
+             "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for t in table:
         ratio = f"{t['vs_nmpc']:.2f}x" if t["vs_nmpc"] else "–"
-        lines.append(f"| {t['method']} | {t['pose_std']:g} | {t['twist_std']:g} | "
+        lines.append(f"| {t['plant']} | {t['period']:g} | {t['method']} | "
+                     f"{t['pose_std']:g} | {t['twist_std']:g} | "
                      f"{t['mean_error_m']:.4f} | {t['std_error_m']:.4f} | "
-                     f"{t['worst_seed_error_m']:.4f} | {t['solver_failures']} | "
+                     f"{t['worst_seed_error_m']:.4f} | {t['max_error_m']:.4f} | "
+                     f"{t['solver_failures']} | "
                      f"{t['mean_abs_du']:.4f} | {ratio} |")
     return "\n".join(lines) + "\n"
 
 
 def plot(path: Path, table: list[dict[str, Any]]) -> Path:
-    """Mean error (log) against the noise level, one line per method, NMPC as the bound."""
+    """Mean error (log) per cell (plant, loop period, noise level), one series per method;
+    the worst seed dotted."""
     from matplotlib.figure import Figure
 
-    figure = Figure(figsize=(7.0, 4.5), layout="constrained")
+    def cell(t: dict[str, Any]) -> tuple:
+        return t["plant"], t["period"], t["pose_std"], t["twist_std"]
+
+    cells = list(dict.fromkeys(cell(t) for t in table))
+    figure = Figure(figsize=(max(7.0, 0.9 * len(cells) + 3.0), 4.8), layout="constrained")
     ax = figure.subplots()
-    levels = sorted({(t["pose_std"], t["twist_std"]) for t in table})
-    x = np.arange(len(levels))
+    x = np.arange(len(cells))
     for method in dict.fromkeys(t["method"] for t in table):
-        rows = {(t["pose_std"], t["twist_std"]): t for t in table if t["method"] == method}
-        mean = np.array([rows[level]["mean_error_m"] if level in rows else np.nan
-                         for level in levels])
-        worst = np.array([rows[level]["worst_seed_error_m"] if level in rows else np.nan
-                          for level in levels])
-        style = {"nmpc": dict(color="0.3", linestyle="--", marker="s",
-                              label="NMPC (true model): the bound")}.get(
+        rows = {cell(t): t for t in table if t["method"] == method}
+        mean = np.array([rows[c]["mean_error_m"] if c in rows else np.nan for c in cells])
+        worst = np.array([rows[c]["worst_seed_error_m"] if c in rows else np.nan
+                          for c in cells])
+        style = {"nmpc/true": dict(color="0.3", linestyle="--", marker="s",
+                                   label="nmpc/true: the bound")}.get(
             method, dict(marker="o", label=method))
         line, = ax.plot(x, np.maximum(mean, 1e-4), **style)
         ax.plot(x, np.maximum(worst, 1e-4), linestyle=":", color=line.get_color(),
-                linewidth=1.0, label=f"{method}: worst seed")
+                linewidth=1.0)
     ax.set_yscale("log")
-    ax.set_xticks(x, [f"pose {p:g}\ntwist {t:g}" for p, t in levels])
-    ax.set(xlabel="odometry noise std (pose m & rad / twist m/s & rad/s)",
-           ylabel="mean Euclidean error [m]", title="Tracking error against odometry noise")
+    ax.set_xticks(x, [f"{p}\n{period:g} s\nnoise {pose:g}/{twist:g}"
+                      for p, period, pose, twist in cells], fontsize="small")
+    ax.set(ylabel="mean Euclidean error [m]",
+           title="Tracking error per plant, loop period and odometry noise "
+                 "(dotted: worst seed)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="small")
     path.parent.mkdir(parents=True, exist_ok=True)
