@@ -25,6 +25,7 @@ from ..core import metrics
 from ..core.config import (
     ConfigError,
     ControllerSettings,
+    SimSettings,
     choices,
     load_controller_settings,
     load_sim_settings,
@@ -74,6 +75,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "(default: the packaged config/*.yaml)")
     parser.add_argument("--out", type=Path, metavar="DIR",
                         help="output directory (default: runs/demo-<timestamp>)")
+    parser.add_argument("--plant", choices=choices(SimSettings, "plant"),
+                        help="the simulated robot (ugv_sim's 'plant'; mujoco: its "
+                        "'mujoco_robot', jackal unless --config sets it)")
     parser.add_argument("--no-record", action="store_true", help="do not start the recorder")
     parser.add_argument("--robots", type=positive_int, default=1, metavar="K",
                         help="run K sim + controller pairs in one domain, robot i in namespace "
@@ -147,6 +151,8 @@ def _robot_commands(args: argparse.Namespace, settings: ControllerSettings, out:
     controller = [*remap, *_params_file(args, "controller"), "-p", f"method:={settings.method}",
                   "-p", f"clock_mode:={args.clock}"]
     sim = [*remap, *_params_file(args, "ugv_sim"), "-p", f"clock_mode:={args.clock}"]
+    if getattr(args, "plant", None):
+        sim += ["-p", f"plant:={args.plant}"]
     if namespace:
         return {_child(namespace, "controller"): processes.node_command("controller", controller),
                 _child(namespace, "ugv_sim"): processes.node_command("ugv_sim", sim)}
@@ -382,7 +388,8 @@ def _judge(report: dict[str, Any], settings: ControllerSettings,
     baseline = None
     steps = report["tracking_ticks"]
     if steps:
-        plant = load_sim_settings(_sim_config(args))
+        plant = load_sim_settings(_sim_config(args), {"plant": args.plant}
+                                  if getattr(args, "plant", None) else None)
         offline = run_closed_loop(settings, plant, steps)
         # On the odometry, as the ROS run's error is: with odometry noise the true-position
         # error offline is the smaller figure, and the ratio would blame the noise.
