@@ -472,7 +472,6 @@ class HankelBasis:
         g_xr = gram[np.ix_(others, rows)]
         values, vectors = np.linalg.eigh(g_rr)
         values, vectors = values[::-1], vectors[:, ::-1]
-        self.regressor_spectrum = values
         values = np.maximum(values, 0.0)
         target = g_xr @ vectors
         if not (prior and self._phi is not None):
