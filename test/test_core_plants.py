@@ -118,3 +118,24 @@ def test_true_model_nmpc_and_kideepc_track_plants_of_other_order(plant):
     assert true["mean_error_m"] < 0.006
     assert learnt["mean_error_m"] < 1.25 * true["mean_error_m"]
     assert learnt["max_error_m"] < 5.0 * learnt["mean_error_m"]
+
+
+def test_symbolic_deadband_is_smooth_and_close_outside_the_band():
+    """The NMPC's deadband has a gradient inside the band and meets the exact one outside."""
+    import casadi as ca
+
+    from kideepc_ros.core.plants.analytic import DEADBAND_SMOOTHING, _deadband
+
+    u = ca.SX.sym("u")
+    smooth = ca.Function("db", [u], [_deadband(u, 0.05)])
+    slope = ca.Function("dslope", [u], [ca.jacobian(_deadband(u, 0.05), u)])
+    for value in (-0.6, -0.2, 0.2, 0.6):
+        assert abs(float(smooth(value)) - _deadband(value, 0.05)) < DEADBAND_SMOOTHING * 0.05 * 0.7
+    assert float(slope(0.0)) > 0.1  # a Gauss-Newton step from rest can leave the band
+
+
+def test_true_model_nmpc_leaves_the_deadband():
+    sim = settings("deadband_drag")
+    true = summarize(run_closed_loop(
+        load_controller_settings(overrides={"method": "nmpc", "nmpc_model": "true"}), sim, 400))
+    assert true["solver_failures"] == 0 and true["mean_error_m"] < 0.01

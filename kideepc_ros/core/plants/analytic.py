@@ -55,10 +55,24 @@ def _abs(x):
     return ca.fabs(x) if _symbolic(x) else abs(x)
 
 
+DEADBAND_SMOOTHING = 0.5
+"""Softness of the symbolic deadband, as a fraction of its width (see :func:`_deadband`)."""
+
+
 def _deadband(u, width: float):
-    """``sign(u) max(|u| - width, 0)``, numpy or CasADi."""
+    """``sign(u) max(|u| - width, 0)`` (numpy); its softplus smoothing (CasADi).
+
+    The exact deadband has zero gradient inside it, so a Gauss-Newton step of the NMPC
+    that starts there never leaves; the model it solves is the smooth
+    ``e (sp((u - d) / e) - sp((-u - d) / e))``, ``sp(x) = log(1 + exp(x))``, with
+    ``e = DEADBAND_SMOOTHING d``: within ``e log 2`` of the exact one outside the band.
+    """
     if _symbolic(u):
-        return ca.sign(u) * ca.fmax(ca.fabs(u) - width, 0.0)
+        if width <= 0.0:
+            return u
+        soft = DEADBAND_SMOOTHING * width
+        return soft * (ca.log1p(ca.exp((u - width) / soft))
+                       - ca.log1p(ca.exp((-u - width) / soft)))
     return math.copysign(max(abs(u) - width, 0.0), u)
 
 
