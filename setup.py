@@ -10,11 +10,12 @@ setup(
     name=PACKAGE,
     version="0.2.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={"kideepc_ros": ["core/plants/models/*.xml"]},
+    package_data={"kideepc_ros": ["core/plants/models/*.xml", "view/layout.json"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/view", [f"{PACKAGE}/view/layout.json"]),
     ],
     python_requires=">=3.10",
     install_requires=[
@@ -34,8 +35,11 @@ setup(
     ],
     # wheel and a current setuptools let the install test build the package without
     # fetching build dependencies at test time.
-    extras_require={"test": ["pytest", "ruff", "colcon-common-extensions", "colcon-ros",
-                             "ros-jazzy-ament-package", "setuptools>=70", "wheel"]},
+    # view: kideepc view (its Foxglove WebSocket server); test installs it and a client.
+    extras_require={"view": ["foxglove-sdk>=0.30"],
+                    "test": ["pytest", "ruff", "colcon-common-extensions", "colcon-ros",
+                             "ros-jazzy-ament-package", "setuptools>=70", "wheel",
+                             "foxglove-sdk>=0.30", "websockets"]},
     zip_safe=True,
     maintainer="kideepc_ros maintainers",
     maintainer_email="maintainers@users.noreply.github.com",

@@ -26,6 +26,7 @@ SUBCOMMANDS = {
     "faults": "fault scenarios against the controller node: one pass/fail row each",
     "watch": "check a running controller's tracking from its odometry, as an independent "
              "subscriber",
+    "view": "live view of a running controller in Foxglove (WebSocket protocol)",
 }
 """Subcommand -> one-line help (shown without importing the subcommand)."""
 
