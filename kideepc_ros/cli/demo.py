@@ -82,6 +82,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--robots", type=positive_int, default=1, metavar="K",
                         help="run K sim + controller pairs in one domain, robot i in namespace "
                         "/robot<i>, and report each (K > 1: wall clock, no recording)")
+    parser.add_argument("--view", action="store_true",
+                        help="serve a live Foxglove view of the run beside it (kideepc view; "
+                        "robot 1 of --robots)")
+    parser.add_argument("--view-port", type=non_negative_int, default=8765, metavar="P",
+                        help="port of --view (0: a free one, in its log)")
     parser.set_defaults(func=run)
 
 
@@ -137,10 +142,13 @@ def _child(namespace: str, node: str) -> str:
 
 def _commands(args: argparse.Namespace, settings: ControllerSettings,
               out: Path) -> dict[str, list[str]]:
-    if getattr(args, "robots", 1) == 1:
-        return _robot_commands(args, settings, out, "")
+    robots = namespaces(getattr(args, "robots", 1))
     commands: dict[str, list[str]] = {}
-    for namespace in namespaces(args.robots):
+    if getattr(args, "view", False):  # first: it watches the run from its start
+        commands["view"] = [sys.executable, "-m", "kideepc_ros.cli", "view", "--port",
+                            str(args.view_port), *(["--namespace", robots[0]] if robots[0]
+                                                   else [])]
+    for namespace in robots:
         commands.update(_robot_commands(args, settings, out, namespace))
     return commands
 
@@ -201,6 +209,12 @@ def run(args: argparse.Namespace) -> int:
     out = empty_directory(args.out or Path(time.strftime("runs/demo-%Y%m%d-%H%M%S")))
     (out / "logs").mkdir(parents=True, exist_ok=True)
     commands = _commands(args, settings, out)
+    if "view" in commands:
+        from ..view import layout_path
+
+        where = (f"ws://127.0.0.1:{args.view_port}" if args.view_port
+                 else f"the port in {out / 'logs' / 'view.log'}")
+        print(f"view: Foxglove WebSocket on {where}; layout {layout_path()}", flush=True)
     stop = _StopRequest()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     load = processes.start_load(args.load)
@@ -252,6 +266,8 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
             print(f"starting {name} (log {log})", flush=True)
             children[name] = processes.start(commands[name], env, log)
 
+        if "view" in commands:
+            launch("view")
         if "recorder" in commands:
             launch("recorder")
         for name in controllers:
@@ -279,7 +295,7 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
         if stop:
             outcome["interrupted"] = True
             outcome["error"] = f"interrupted ({stop.signal})"
-        for name in (*controllers, "recorder", *sims):
+        for name in (*controllers, "recorder", *sims, "view"):
             if name in children:
                 outcome["exit_codes"][name] = processes.stop(children[name])
         follower.close()
