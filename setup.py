@@ -35,11 +35,13 @@ setup(
     ],
     # wheel and a current setuptools let the install test build the package without
     # fetching build dependencies at test time.
-    # view: kideepc view (its Foxglove WebSocket server); test installs it and a client.
-    extras_require={"view": ["foxglove-sdk>=0.30"],
+    # view: kideepc view (its Foxglove WebSocket server); cluster: kideepc sweep --ray;
+    # test installs both (and a WebSocket client) so CI exercises them.
+    extras_require={"cluster": ["ray>=2.9"],
+                    "view": ["foxglove-sdk>=0.30"],
                     "test": ["pytest", "ruff", "colcon-common-extensions", "colcon-ros",
                              "ros-jazzy-ament-package", "setuptools>=70", "wheel",
-                             "foxglove-sdk>=0.30", "websockets"]},
+                             "foxglove-sdk>=0.30", "websockets", "ray>=2.9"]},
     zip_safe=True,
     maintainer="kideepc_ros maintainers",
     maintainer_email="maintainers@users.noreply.github.com",

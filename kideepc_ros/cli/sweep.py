@@ -9,12 +9,22 @@ The error is measured on the true position. Writes ``DIR/sweep.json`` (every run
 ``DIR/sweep.md`` (per method and level: mean error over the seeds, its spread, the worst seed,
 failures) and ``DIR/sweep.png`` (mean error against noise, the NMPC under the same noise drawn
 as the bound no data-driven method can beat).
+
+Every finished run is stored at once in ``DIR/cells/`` (one JSON file a run, named by a hash
+of its job and the configuration files' contents), so a killed or interrupted sweep run again
+with the same arguments and ``--out`` reuses what finished and runs only the rest. Runs go to
+a local process pool (``--jobs``) or, with ``--ray [ADDRESS]``, to a Ray cluster (a local
+one without an address; every node needs this package installed); both run the same
+function on the same jobs, so the figures are the same to the last digit.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import os
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
@@ -23,7 +33,9 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from .. import __version__
 from ..core.config import ConfigError, SimSettings, choices
+from ..report.comparison import json_safe
 from .common import HelpFormatter, no_progress, plain, positive_int, write_json
 
 DEFAULT_LEVELS = "0:0,0.002:0.005,0.01:0.01"
@@ -61,7 +73,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="parallel processes")
     parser.add_argument("--config", type=Path, help="controller params YAML")
     parser.add_argument("--sim-config", type=Path, help="ugv_sim params YAML")
-    parser.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output directory")
+    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                        help="run on a Ray cluster at ADDRESS (e.g. ray://head:10001 or "
+                        "auto); without ADDRESS a local Ray; needs the 'cluster' extra")
+    parser.add_argument("--out", type=Path, default=Path("runs/sweep"),
+                        help="output directory; finished runs in DIR/cells are reused")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -114,18 +130,25 @@ def run(args: argparse.Namespace) -> int:
             for seed in range(args.seeds)
             if not (m == "nmpc/true" and plant.startswith("mujoco"))]  # no closed form
     one_run(dict(jobs[0], steps=1))  # a bad configuration fails here, once, not per worker
-    rows = []
-    with ProcessPoolExecutor(args.jobs, mp_context=get_context("spawn")) as pool, \
-            tqdm(total=len(jobs), unit="run", disable=no_progress(args)) as bar:
-        for future in as_completed([pool.submit(one_run, job) for job in jobs]):
-            rows.append(future.result())
+    store = CellStore(args.out / "cells", args.config, args.sim_config)
+    stored = [store.load(job) for job in jobs]
+    rows = [row for row in stored if row is not None]
+    pending = [job for job, row in zip(jobs, stored, strict=True) if row is None]
+    where = f"Ray ({args.ray})" if args.ray else f"{args.jobs} processes"
+    print(f"{len(jobs)} runs: {len(rows)} reused from {store.directory}, "
+          f"{len(pending)} to run on {where}", flush=True)
+    runner = ray_runs(pending, args.ray) if args.ray else pool_runs(pending, args.jobs)
+    with tqdm(total=len(pending), unit="run", disable=no_progress(args)) as bar:
+        for job, row in runner:
+            store.save(job, row)
+            rows.append(row)
             bar.update(1)
     rows.sort(key=lambda r: (plants.index(r["plant"]), periods.index(r["period"]),
                              methods.index(r["method"]), r["pose_std"], r["twist_std"],
                              r["seed"]))
     table = aggregate(rows)
     report = {"steps": args.steps, "seeds": args.seeds, "levels": levels, "runs": rows,
-              "table": table}
+              "table": table, "reused": len(jobs) - len(pending)}
     write_json(args.out / "sweep.json", report)
     text = markdown(table, args.steps, args.seeds)
     (args.out / "sweep.md").write_text(text)
@@ -134,6 +157,87 @@ def run(args: argparse.Namespace) -> int:
     print(f"written: {args.out / 'sweep.json'}, {args.out / 'sweep.md'}, "
           f"{args.out / 'sweep.png'}")
     return 0
+
+
+class CellStore:
+    """Finished runs as one JSON file each, keyed by the job and the configuration it read.
+
+    The key hashes the job's plant, period, method, noise level, seed and steps, the package
+    version and the contents of the params files (not their paths), so an edited
+    configuration is run anew and a moved one is not.
+    """
+
+    def __init__(self, directory: Path, config: Path | None, sim_config: Path | None) -> None:
+        self.directory = Path(directory)
+        self._files = {"config": _contents(config), "sim_config": _contents(sim_config),
+                       "version": __version__}
+
+    def key(self, job: dict[str, Any]) -> str:
+        """The job's file name stem: a SHA-256 of what decides its result."""
+        decides = {name: job[name] for name in ("plant", "period", "method", "level",
+                                                "seed", "steps")}
+        text = json.dumps({**decides, **self._files}, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+    def load(self, job: dict[str, Any]) -> dict[str, Any] | None:
+        """The stored row of ``job``, or None when it has not finished."""
+        path = self.directory / f"{self.key(job)}.json"
+        try:
+            return json.loads(path.read_text())["row"]
+        except (OSError, ValueError, KeyError):
+            return None
+
+    def save(self, job: dict[str, Any], row: dict[str, Any]) -> None:
+        """Store ``row`` atomically (a killed sweep leaves no half-written cell)."""
+        self.directory.mkdir(parents=True, exist_ok=True)
+        path = self.directory / f"{self.key(job)}.json"
+        temporary = path.with_suffix(".part")
+        job_text = {k: v for k, v in job.items() if k not in ("config", "sim_config")}
+        temporary.write_text(json.dumps(json_safe({"job": job_text, "row": row})))
+        os.replace(temporary, path)
+
+
+def _contents(path: Path | None) -> str | None:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest() if path else None
+
+
+def pool_runs(jobs: list[dict[str, Any]], workers: int
+              ) -> Iterator[tuple[dict[str, Any], dict[str, Any]]]:
+    """(job, row) for each job as it finishes, on a local spawn process pool."""
+    if not jobs:
+        return
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(one_run, job): job for job in jobs}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+
+
+SINGLE_THREADED = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                          "MKL_NUM_THREADS")}
+"""Ray workers' environment: one BLAS thread, as in the process pool (same last digits)."""
+
+
+def ray_runs(jobs: list[dict[str, Any]], address: str
+             ) -> Iterator[tuple[dict[str, Any], dict[str, Any]]]:
+    """(job, row) for each job as it finishes, as Ray tasks of one CPU each."""
+    if not jobs:
+        return
+    try:
+        import ray
+    except ImportError as error:
+        raise ConfigError("--ray needs Ray: pip install -e '.[cluster]'") from error
+    ray.init(address=None if address == "local" else address,
+             runtime_env={"env_vars": SINGLE_THREADED}, include_dashboard=False,
+             log_to_driver=False, configure_logging=False)
+    try:
+        task = ray.remote(num_cpus=1)(one_run)
+        pending = {task.remote(job): job for job in jobs}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for reference in ready:
+                yield pending.pop(reference), ray.get(reference)
+    finally:
+        ray.shutdown()
 
 
 def plant_names() -> list[str]:

@@ -1,0 +1,65 @@
+"""`kideepc sweep`: finished runs are stored as they finish and reused; Ray gives the same
+figures as the process pool."""
+
+import json
+
+import pytest
+
+from kideepc_ros.cli import main
+from kideepc_ros.cli.sweep import CellStore
+
+pytestmark: list = []  # fast tier: no ROS, no install
+
+ARGS = ["sweep", "--methods", "kideepc,nmpc", "--noise", "0:0,0.01:0.01", "--seeds", "2",
+        "--steps", "40", "--no-progress"]
+
+
+TIMINGS = ("solve_ms", "work_ms")  # wall-clock figures: the only ones that may differ
+
+
+def figures(report: dict) -> list[dict]:
+    return [{k: v for k, v in run.items() if k not in TIMINGS} for run in report["runs"]]
+
+
+def sweep(out, *extra) -> dict:
+    assert main([*ARGS, "--out", str(out), *extra]) == 0
+    return json.loads((out / "sweep.json").read_text())
+
+
+def test_an_interrupted_sweep_resumes_without_rerunning_finished_runs(tmp_path):
+    out = tmp_path / "sweep"
+    first = sweep(out, "--jobs", "2")
+    cells = sorted((out / "cells").glob("*.json"))
+    assert first["reused"] == 0 and len(cells) == len(first["runs"]) == 8
+    kept = {path: path.stat().st_mtime_ns for path in cells[2:]}
+    for lost in cells[:2]:  # as if the sweep had been killed before these finished
+        lost.unlink()
+    second = sweep(out, "--jobs", "1")
+    assert second["reused"] == 6
+    assert second["table"] == first["table"] and figures(second) == figures(first)
+    assert all(path.stat().st_mtime_ns == stamp for path, stamp in kept.items())
+    assert sorted((out / "cells").glob("*.json")) == cells
+
+
+def test_an_edited_configuration_is_not_served_from_the_store(tmp_path):
+    config = tmp_path / "controller.yaml"
+    config.write_text("controller:\n  ros__parameters:\n    horizon: 30\n")
+    job = {"plant": "lag", "period": 40.0, "method": "kideepc", "level": (0.0, 0.0),
+           "seed": 0, "steps": 40}
+    before = CellStore(tmp_path / "cells", config, None).key(job)
+    assert CellStore(tmp_path / "cells", config, None).key(job) == before
+    config.write_text("controller:\n  ros__parameters:\n    horizon: 20\n")
+    assert CellStore(tmp_path / "cells", config, None).key(job) != before
+    assert CellStore(tmp_path / "cells", None, None).key({**job, "seed": 1}) != \
+        CellStore(tmp_path / "cells", None, None).key(job)
+
+
+@pytest.mark.slow
+def test_ray_gives_the_process_pool_figures_to_the_last_digit(tmp_path):
+    pytest.importorskip("ray", reason="the 'cluster' extra is not installed")
+    pool = sweep(tmp_path / "pool", "--jobs", "2")
+    ray = sweep(tmp_path / "ray", "--ray")
+    assert ray["reused"] == 0
+    assert figures(ray) == figures(pool) and ray["table"] == pool["table"]
+    assert (tmp_path / "ray" / "sweep.md").read_text() == \
+        (tmp_path / "pool" / "sweep.md").read_text()
