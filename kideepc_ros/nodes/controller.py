@@ -30,7 +30,7 @@ import sys
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry, Path
 from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -43,6 +43,7 @@ from ..core.supervisor import OdomSample, Supervisor
 from ..core.trace import status_name
 from . import messages, realtime
 from .common import autostart, declare_settings, freeze_heap, keep_use_sim_time, run_node
+from .diagnostics_cdr import DiagnosticsPublisher
 from .path_cdr import PathPublisher, path_length
 from .ticks import LockstepTicks, WallTicks, tick_source
 
@@ -95,6 +96,7 @@ class ControllerNode(LifecycleNode):
         self._predicted_paths = PathPublisher(self.predicted_pub)
         self._reference_paths = PathPublisher(self.reference_pub)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 100)
+        self._diagnostics = DiagnosticsPublisher(self.diagnostics_pub)
         self._endpoints = [self.cmd_pub, self.predicted_pub, self.reference_pub,
                            self.diagnostics_pub,
                            self.create_subscription(Odometry, "odom", self._on_odom, 10),
@@ -211,13 +213,8 @@ class ControllerNode(LifecycleNode):
         if output.result is not None:
             self._publish_paths(tick_ns, output.result)
         self.supervisor.finish(output, time.perf_counter() - start)
-        status = DiagnosticStatus(level=bytes([output.level]), name=self._status_name,
-                                  message=output.message, hardware_id="kideepc_ros")
-        status.values = [KeyValue(key=key, value=value)
-                         for key, value in output.record.to_values()]
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = messages.time_msg(tick_ns)
-        self.diagnostics_pub.publish(array)
+        self._diagnostics.publish(tick_ns, output.level, self._status_name, output.message,
+                                  "kideepc_ros", output.record.to_values())
 
     def _publish_paths(self, tick_ns: int, result: StepResult) -> None:
         if result.predicted_poses is not None and self.predicted_pub.get_subscription_count():
