@@ -54,6 +54,7 @@ setup(
             "ugv_sim = kideepc_ros.nodes.ugv_sim:main",
             "recorder = kideepc_ros.nodes.recorder:main",
             "replay = kideepc_ros.nodes.replay:main",
+            "sim_clock = kideepc_ros.nodes.sim_clock:main",
             "kideepc = kideepc_ros.cli:main",
         ],
     },

@@ -2,7 +2,9 @@
 
 Per bag ``DIR/<name>/metrics.json``, ``fig1_tracking.png`` and ``fig2_inputs.png``; for
 several bags also ``DIR/comparison.md`` and ``DIR/comparison.json`` (with the paper's
-results as reference columns) and both figures with every run in ``DIR``.
+results as reference columns) and both figures with every run in ``DIR``. A fleet's bag
+(``kideepc demo --robots K``) is one run per robot: ``DIR/<name>/robot<i>/metrics.json``, ...,
+and the robots side by side in the comparison.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from ..core.experiment import run_closed_loop
 from ..core.metrics import summarize, verdict
 from ..core.trace import Trace
 from ..report import comparison, plots
-from ..report.analysis import load_bag
+from ..report.analysis import bag_robots, load_bag
 from .common import HelpFormatter, positive_int, write_json
 
 METHODS = choices(ControllerSettings, "method")
@@ -84,14 +86,26 @@ def _summary(name: str, record: dict[str, Any]) -> str:
     return text
 
 
-def _judge(record: dict[str, Any], config: Path | None) -> None:
+def _baseline(method: str, config: Path | None, steps: int,
+              cache: dict[tuple[str, Path | None, int], float]) -> float:
+    """Mean error of the lock-stepped offline run (m); once per method, config and steps (a
+    fleet's robots share it)."""
+    key = (method, config, steps)
+    if key not in cache:
+        settings = load_controller_settings(config, {"method": method})
+        cache[key] = summarize(run_closed_loop(settings, load_sim_settings(), steps)
+                               )["mean_error_m"]
+    return cache[key]
+
+
+def _judge(record: dict[str, Any], config: Path | None,
+           cache: dict[tuple[str, Path | None, int], float] | None = None) -> None:
     """Verdict of one bag's metrics: health counters, and the error against the lock-stepped
     offline run of the same method, configuration and number of tracking steps."""
     baseline = None
     if record.get("method") in METHODS and record.get("steps"):
-        settings = load_controller_settings(config, {"method": record["method"]})
-        trace = run_closed_loop(settings, load_sim_settings(), record["steps"])
-        baseline = summarize(trace)["mean_error_m"]
+        baseline = _baseline(record["method"], config, record["steps"],
+                             {} if cache is None else cache)
     record["baseline_mean_error_m"] = baseline
     record["verdict"], record["verdict_reasons"] = verdict(record, baseline)
 
@@ -103,10 +117,13 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {out} is a file, not a directory")
     traces: dict[str, Trace] = {}
     records: dict[str, dict[str, Any]] = {}
+    baselines: dict[tuple[str, Path | None, int], float] = {}
     failed = 0
-    for path, name in zip(args.bags, labels(list(args.bags)), strict=True):
+    for path, label in zip(args.bags, labels(list(args.bags)), strict=True):
         try:
-            traces[name], records[name] = load_bag(path, args.steps)
+            robots = bag_robots(path)
+            runs = {label + namespace: load_bag(path, args.steps, namespace)
+                    for namespace in robots}
         except BagError as error:
             print(f"kideepc analyze: {error}", file=sys.stderr)
             failed += 1
@@ -116,18 +133,21 @@ def run(args: argparse.Namespace) -> int:
                   f"({type(error).__name__}: {error})", file=sys.stderr)
             failed += 1
             continue
-        directory = out / name
-        directory.mkdir(parents=True, exist_ok=True)
-        if not args.no_verdict:
-            _judge(records[name], args.config)
-        write_json(directory / "metrics.json", records[name])
-        _figures(directory, {name: traces[name]}, args.steps)
-        print(f"{_summary(name, records[name])} -> {directory}")
-        for note in records[name]["notes"]:
-            print(f"  note: {note}")
-        if "verdict" in records[name]:
-            reasons = "; ".join(records[name]["verdict_reasons"]) or "no finding"
-            print(f"  verdict: {records[name]['verdict']}: {reasons}")
+        if robots != [""]:
+            print(f"{label}: {len(robots)} robots ({', '.join(robots)})")
+        for name, (traces[name], records[name]) in runs.items():
+            directory = out / name
+            directory.mkdir(parents=True, exist_ok=True)
+            if not args.no_verdict:
+                _judge(records[name], args.config, baselines)
+            write_json(directory / "metrics.json", records[name])
+            _figures(directory, {name: traces[name]}, args.steps)
+            print(f"{_summary(name, records[name])} -> {directory}")
+            for note in records[name]["notes"]:
+                print(f"  note: {note}")
+            if "verdict" in records[name]:
+                reasons = "; ".join(records[name]["verdict_reasons"]) or "no finding"
+                print(f"  verdict: {records[name]['verdict']}: {reasons}")
     if len(records) >= 2:
         _, table = comparison.write(out, records)
         _figures(out, traces, args.steps)

@@ -6,6 +6,12 @@ stops the children when the run has lasted ``--duration`` seconds of ROS time (c
 first, so the robot gets the zero command, then recorder, then sim), and writes ``DIR/demo.json``
 with the figures of :mod:`kideepc_ros.core.metrics` computed from the received tick records.
 Logs go to ``DIR/logs``, the bag to ``DIR/bag``.
+
+``--robots K`` runs K controller + sim pairs in ``/robot1`` .. ``/robot<K>``, one recorder
+writing every robot's topics into the one bag (:mod:`kideepc_ros.bag.robots`), and on the sim
+clock ``sim_clock``: each sim publishes its own time in its namespace and ``sim_clock`` the
+earliest as ``/clock``, so ROS time steps when every robot's step is done and a fleet's run
+is as deterministic as one robot's.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..bag.robots import SIM_CLOCK_TOPIC, recorder_topics, robot_topic
 from ..core import metrics
 from ..core.config import (
     ConfigError,
@@ -51,6 +58,10 @@ START_TIMEOUT = 120.0
 """Wall seconds allowed for the controller to build its solver and appear."""
 STALL_TIMEOUT = 60.0
 """Wall seconds without a new tick that uses odometry before the demo gives up."""
+FLEET_STEP_TIMEOUT = 30.0
+"""Sim clock, several robots: each sim's ``step_timeout`` (wall s). Its wait for the command
+of a step includes the other robots' steps (ROS time waits for the slowest) and, at the
+start, their start-up; a step that timed out would make the run depend on the machine."""
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -81,7 +92,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-record", action="store_true", help="do not start the recorder")
     parser.add_argument("--robots", type=positive_int, default=1, metavar="K",
                         help="run K sim + controller pairs in one domain, robot i in namespace "
-                        "/robot<i>, and report each (K > 1: wall clock, no recording)")
+                        "/robot<i>, and report each; one bag with every robot's topics, and "
+                        "on the sim clock one /clock that steps when every robot's step is "
+                        "done (sim_clock)")
     parser.add_argument("--view", action="store_true",
                         help="serve a live Foxglove view of the run beside it (kideepc view; "
                         "robot 1 of --robots)")
@@ -140,41 +153,54 @@ def _child(namespace: str, node: str) -> str:
     return f"{namespace.strip('/')}/{node}" if namespace else node
 
 
+def _yaml_list(items: list[str]) -> str:
+    """A string list as a ``-p name:=[...]`` value."""
+    return "[" + ", ".join(f"'{item}'" for item in items) + "]"
+
+
 def _commands(args: argparse.Namespace, settings: ControllerSettings,
               out: Path) -> dict[str, list[str]]:
     robots = namespaces(getattr(args, "robots", 1))
+    fleet_clock = robots != [""] and args.clock == "sim"
+    record = bool(not args.no_record and importlib.util.find_spec("kideepc_ros.nodes.recorder"))
     commands: dict[str, list[str]] = {}
     if getattr(args, "view", False):  # first: it watches the run from its start
         commands["view"] = [sys.executable, "-m", "kideepc_ros.cli", "view", "--port",
                             str(args.view_port), *(["--namespace", robots[0]] if robots[0]
                                                    else [])]
     for namespace in robots:
-        commands.update(_robot_commands(args, settings, out, namespace))
+        commands.update(_robot_commands(args, settings, namespace, record))
+    if record:
+        recorder = ["-p", f"output:={(out / 'bag').resolve()}"]
+        if robots != [""]:  # every robot's topics (the run's own are /odom, ...: one robot's)
+            topics = [t for ns in robots for t in recorder_topics(ns, sim_clock=fleet_clock)]
+            recorder += ["-p", f"topics:={_yaml_list(topics)}"]
+        commands["recorder"] = processes.node_command("recorder", recorder)
+    if fleet_clock:  # /clock: the controllers and the recorder wait for it
+        clocks = [robot_topic(ns, SIM_CLOCK_TOPIC) for ns in robots]
+        commands["sim_clock"] = processes.node_command(
+            "sim_clock", ["-p", f"clocks:={_yaml_list(clocks)}",
+                          "-p", f"subscribers:={len(robots) + int(record)}"])
     return commands
 
 
-def _robot_commands(args: argparse.Namespace, settings: ControllerSettings, out: Path,
-                    namespace: str) -> dict[str, list[str]]:
+def _robot_commands(args: argparse.Namespace, settings: ControllerSettings, namespace: str,
+                    record: bool) -> dict[str, list[str]]:
     remap = ["-r", f"__ns:={namespace}"] if namespace else []
     controller = [*remap, *_params_file(args, "controller"), "-p", f"method:={settings.method}",
                   "-p", f"clock_mode:={args.clock}"]
     sim = [*remap, *_params_file(args, "ugv_sim"), "-p", f"clock_mode:={args.clock}"]
     if getattr(args, "plant", None):
         sim += ["-p", f"plant:={args.plant}"]
-    if namespace:
-        return {_child(namespace, "controller"): processes.node_command("controller", controller),
-                _child(namespace, "ugv_sim"): processes.node_command("ugv_sim", sim)}
     if args.clock == "sim":
         controller += ["-p", "use_sim_time:=true"]
-    record = not args.no_record and importlib.util.find_spec("kideepc_ros.nodes.recorder")
-    if record:  # the sim's first step waits until the recorder sees odom and /clock too
+        if namespace:  # its own time in its namespace; sim_clock publishes /clock
+            sim += ["-r", f"/clock:={robot_topic(namespace, SIM_CLOCK_TOPIC)}",
+                    "-p", f"step_timeout:={FLEET_STEP_TIMEOUT}"]
+    if record:  # the sim's first step waits until the recorder sees odom and its clock too
         sim += ["-p", "subscribers:=2"]
-    commands = {"controller": processes.node_command("controller", controller),
-                "ugv_sim": processes.node_command("ugv_sim", sim)}
-    if record:
-        commands["recorder"] = processes.node_command(
-            "recorder", ["-p", f"output:={(out / 'bag').resolve()}"])
-    return commands
+    return {_child(namespace, "controller"): processes.node_command("controller", controller),
+            _child(namespace, "ugv_sim"): processes.node_command("ugv_sim", sim)}
 
 
 class _StopRequest:
@@ -196,10 +222,6 @@ def run(args: argparse.Namespace) -> int:
     2, mapped by :func:`kideepc_ros.cli.main`)."""
     settings = _settings(args)
     robots = getattr(args, "robots", 1)
-    if robots > 1 and (args.clock != "wall" or not args.no_record):
-        raise ConfigError(f"--robots {robots} needs --clock wall (each lock-stepped sim would "
-                          "publish its own /clock) and --no-record (the recorder records one "
-                          "robot's topics)")
     collection = settings.data_length * settings.sample_time
     duration = args.duration or collection + settings.reference_period
     if duration <= collection + settings.sample_time:
@@ -280,9 +302,12 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
             return outcome
         if "recorder" in commands and not follower.wait(
                 lambda: follower.node.count_subscribers("/diagnostics") >= 2
-                and follower.node.count_subscribers("cmd_vel") >= 1, 10.0, children):
+                and all(follower.node.count_subscribers(robot_topic(ns, "cmd_vel")) >= 1
+                        for ns in robots), 10.0, children):
             print("warning: the recorder has not subscribed to the controller's topics",
                   file=sys.stderr)
+        if "sim_clock" in commands:
+            launch("sim_clock")
         for name in sims:
             launch(name)
         outcome["completed"] = follower.follow(
@@ -295,7 +320,7 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
         if stop:
             outcome["interrupted"] = True
             outcome["error"] = f"interrupted ({stop.signal})"
-        for name in (*controllers, "recorder", *sims, "view"):
+        for name in (*controllers, "recorder", *sims, "sim_clock", "view"):
             if name in children:
                 outcome["exit_codes"][name] = processes.stop(children[name])
         follower.close()
@@ -327,6 +352,7 @@ def _robots_report(settings: ControllerSettings, args: argparse.Namespace, durat
         "completed": outcome["completed"], "error": outcome["error"], "domain_id": domain_id,
         "wall_time_s": outcome.get("wall_time_s", math.nan),
         "exit_codes": outcome["exit_codes"], "load_processes": args.load,
+        "bag": str(out / "bag") if (out / "bag").exists() else None,
         "totals": {
             "mean_error_m": sum(errors) / len(errors) if errors else math.nan,
             "max_mean_error_m": max(errors, default=math.nan),
@@ -364,7 +390,8 @@ def _robots_table(report: dict[str, Any]) -> str:
     lines.append(f"exit codes: {codes}")
     if report["error"]:
         lines.append(f"NOT COMPLETED: {report['error']}")
-    lines.append(f"report {Path(report['logs']).parent / 'demo.json'}")
+    lines.append(f"report {Path(report['logs']).parent / 'demo.json'}"
+                 + (f"; bag {report['bag']}" if report.get("bag") else ""))
     return "\n".join(lines)
 
 

@@ -19,6 +19,7 @@ NODE_MODULES = {
     "ugv_sim": "kideepc_ros.nodes.ugv_sim",
     "recorder": "kideepc_ros.nodes.recorder",
     "replay": "kideepc_ros.nodes.replay",
+    "sim_clock": "kideepc_ros.nodes.sim_clock",
 }
 
 
