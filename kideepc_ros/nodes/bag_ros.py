@@ -17,8 +17,11 @@ from rosbags.interfaces import (
     QosTime,
 )
 
-QUEUE_DEPTH = 200
-"""History depth of the recorder's subscriptions and the replay's publishers."""
+QUEUE_DEPTH = 1000
+"""History depth of the recorder's subscriptions and the replay's publishers: what a topic may
+buffer while the recorder is starved. A topic of several publishers fills as many times as
+fast (a fleet's ``/diagnostics``: K controllers); with 200, ``--robots 4`` on the sim clock
+lost a third of it on 2 cores."""
 
 
 def message_class(msgtype: str) -> Any:
