@@ -2,8 +2,8 @@
 # Sec. III) except where marked (ours). The offline tools (kideepc experiment/bench) read this
 # same file.
 # Rendered from the specs in kideepc_ros/core/config.py by
-# `python -m kideepc_ros.core.config --write config/`: change a default or a description there,
-# not here. Each entry: description, [ROS type], unit, allowed range.
+# `python -m kideepc_ros.core.render_params --write config/`: change a default or a description
+# there, not here. Each entry: description, [ROS type], unit, allowed range.
 controller:
   ros__parameters:
     # kideepc (3a)-(3h), deepc (full-state Hankel) or nmpc (true model). [string] unit: -; one of kideepc|deepc|nmpc

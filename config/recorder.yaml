@@ -1,7 +1,7 @@
 # MCAP recorder parameters (ROS 2 params file).
 # Rendered from the specs in kideepc_ros/core/config.py by
-# `python -m kideepc_ros.core.config --write config/`: change a default or a description there,
-# not here. Each entry: description, [ROS type], unit, allowed range.
+# `python -m kideepc_ros.core.render_params --write config/`: change a default or a description
+# there, not here. Each entry: description, [ROS type], unit, allowed range.
 recorder:
   ros__parameters:
     # bag directory to create; an existing path is an error, never overwritten; empty: runs/bag-<YYYYmmdd-HHMMSS>. [string] unit: -

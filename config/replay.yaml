@@ -1,7 +1,7 @@
 # Bag replay parameters (ROS 2 params file).
 # Rendered from the specs in kideepc_ros/core/config.py by
-# `python -m kideepc_ros.core.config --write config/`: change a default or a description there,
-# not here. Each entry: description, [ROS type], unit, allowed range.
+# `python -m kideepc_ros.core.render_params --write config/`: change a default or a description
+# there, not here. Each entry: description, [ROS type], unit, allowed range.
 replay:
   ros__parameters:
     # bag directory to play. [string] unit: -; required (not empty)

@@ -1,7 +1,7 @@
 # Simulated UGV parameters (ROS 2 params file): the paper's plant, Sec. III.
 # Rendered from the specs in kideepc_ros/core/config.py by
-# `python -m kideepc_ros.core.config --write config/`: change a default or a description there,
-# not here. Each entry: description, [ROS type], unit, allowed range.
+# `python -m kideepc_ros.core.render_params --write config/`: change a default or a description
+# there, not here. Each entry: description, [ROS type], unit, allowed range.
 ugv_sim:
   ros__parameters:
     # Euler step Ts of the plant. [double] unit: s; > 0.0, <= 1.0

@@ -28,8 +28,8 @@ from rclpy.qos import QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from kideepc_ros.core import metrics
-from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.experiment import run_closed_loop
+from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.trace import STATUS_NAME, TickRecord, Trace
 from kideepc_ros.launch import processes
 from kideepc_ros.launch.domain import lease_domain

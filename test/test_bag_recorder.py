@@ -30,7 +30,8 @@ from std_msgs.msg import Int32, String
 
 from kideepc_ros.bag import BagError, check_bag, jazzy_typestore, read_messages
 from kideepc_ros.cli import main
-from kideepc_ros.core.config import RecorderSettings, config_dir
+from kideepc_ros.core.config import RecorderSettings
+from kideepc_ros.core.params import config_dir
 from kideepc_ros.core.trace import STATUS_NAME, TickRecord
 from kideepc_ros.launch import processes
 from kideepc_ros.nodes.common import declare_settings

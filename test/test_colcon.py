@@ -78,7 +78,7 @@ def test_install_layout(install: Path) -> None:
 def test_install_is_what_runs(install: Path) -> None:
     """With the install's environment the package and its config come from the install."""
     with lease_domain() as lease:
-        probe = ("import kideepc_ros; from kideepc_ros.core.config import config_dir; "
+        probe = ("import kideepc_ros; from kideepc_ros.core.params import config_dir; "
                  "print(kideepc_ros.__file__); print(config_dir())")
         result = subprocess.run([sys.executable, "-c", probe], cwd=install,
                                 env=_install_env(install, lease.domain_id), capture_output=True,

@@ -6,7 +6,7 @@ import math
 import pytest
 import yaml
 
-from kideepc_ros.core import config
+from kideepc_ros.core import render_params
 from kideepc_ros.core.config import (
     NODE_SETTINGS,
     ConfigError,
@@ -16,17 +16,15 @@ from kideepc_ros.core.config import (
     SimSettings,
     choices,
     field_specs,
+)
+from kideepc_ros.core.dimensions import min_data_length, order_bound, pe_order
+from kideepc_ros.core.params import (
     load_controller_settings,
     load_settings,
     load_sim_settings,
-    min_data_length,
-    order_bound,
-    params_file_text,
-    pe_order,
     read_params_file,
-    render_params_yaml,
-    yaml_value,
 )
+from kideepc_ros.core.render_params import params_file_text, render_params_yaml, yaml_value
 
 pytestmark: list = []  # fast tier: no ROS, no install
 
@@ -35,7 +33,8 @@ pytestmark: list = []  # fast tier: no ROS, no install
 def test_committed_yaml_is_the_rendering_of_the_specs(node, source_config):
     committed = (source_config / f"{node}.yaml").read_text()
     assert committed == params_file_text(node), (
-        f"config/{node}.yaml is stale: run python -m kideepc_ros.core.config --write config/")
+        f"config/{node}.yaml is stale: run python -m kideepc_ros.core.render_params --write "
+        "config/")
 
 
 @pytest.mark.parametrize("node", sorted(NODE_SETTINGS))
@@ -72,14 +71,14 @@ def test_rendering_quotes_strings_yaml_would_change():
 
 
 def test_write_and_check_regenerate_the_files(tmp_path, capsys, source_config):
-    assert config.main(["--check", str(source_config)]) == 0
-    assert config.main(["--write", str(tmp_path)]) == 0
+    assert render_params.main(["--check", str(source_config)]) == 0
+    assert render_params.main(["--write", str(tmp_path)]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{n}.yaml" for n in
                                                                 NODE_SETTINGS)
-    assert config.main(["--check", str(tmp_path)]) == 0
+    assert render_params.main(["--check", str(tmp_path)]) == 0
     path = tmp_path / "controller.yaml"
     path.write_text(path.read_text().replace("horizon: 30", "horizon: 20"))
-    assert config.main(["--check", str(tmp_path)]) == 1
+    assert render_params.main(["--check", str(tmp_path)]) == 1
     assert "controller.yaml is not the rendering" in capsys.readouterr().err
 
 

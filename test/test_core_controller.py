@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.controller import COLLECTING, RESYNC, TRACKING, RecedingHorizonController
 from kideepc_ros.core.experiment import run_closed_loop
 from kideepc_ros.core.metrics import summarize
+from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.plants import make_plant
 from kideepc_ros.core.solvers import SolveResult
 

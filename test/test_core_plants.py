@@ -4,10 +4,10 @@ the delay, and the true-model and identified NMPC built on them."""
 import numpy as np
 import pytest
 
-from kideepc_ros.core.config import load_controller_settings, load_sim_settings
 from kideepc_ros.core.experiment import run_closed_loop
 from kideepc_ros.core.identification import fit_arx
 from kideepc_ros.core.metrics import summarize
+from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.plants import DrivePlant, LagPlant, make_plant
 
 pytestmark: list = []  # fast tier: no ROS, no install

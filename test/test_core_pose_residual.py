@@ -4,7 +4,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from kideepc_ros.core.config import kinematics_rule, load_controller_settings
+from kideepc_ros.core.dimensions import kinematics_rule
+from kideepc_ros.core.params import load_controller_settings
 from kideepc_ros.core.pose_residual import PoseResidual
 from kideepc_ros.core.problems import build_problem
 

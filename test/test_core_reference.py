@@ -145,7 +145,8 @@ def test_reference_from_path_refuses_unusable_geometry(xy, message):
 
 def test_waypoint_file_with_x_y_only_is_time_parametrised(tmp_path):
     from kideepc_ros.cli.experiment import _read_waypoints
-    from kideepc_ros.core.config import load_controller_settings, path_options
+    from kideepc_ros.core.dimensions import path_options
+    from kideepc_ros.core.params import load_controller_settings
 
     settings = load_controller_settings()
     expected = time_parametrised_path(RECT, **path_options(settings))
@@ -161,8 +162,8 @@ def test_waypoint_file_with_x_y_only_is_time_parametrised(tmp_path):
 
 @pytest.mark.parametrize("method", ["nmpc", "kideepc"])
 def test_rectangle_from_its_corners_is_tracked_closely(method):
-    from kideepc_ros.core.config import load_controller_settings, load_sim_settings
     from kideepc_ros.core.experiment import run_closed_loop
+    from kideepc_ros.core.params import load_controller_settings, load_sim_settings
     settings = load_controller_settings(overrides={"method": method})
     plant = load_sim_settings()
     # A given path is used as-is in the odom frame: start it where tracking starts (the

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from kideepc_ros.core.config import load_controller_settings, load_sim_settings
+from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.plants import make_plant
 from kideepc_ros.core.solvers import SolveResult
 from kideepc_ros.core.supervisor import (

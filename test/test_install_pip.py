@@ -52,7 +52,7 @@ def venv(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_config_is_installed_under_share(venv: Path) -> None:
     result = subprocess.run(
         [str(venv / "bin" / "python"), "-c",
-         "import kideepc_ros, sys; from kideepc_ros.core.config import config_dir; "
+         "import kideepc_ros, sys; from kideepc_ros.core.params import config_dir; "
          "print(kideepc_ros.__file__); print(config_dir()); print(sys.prefix)"],
         capture_output=True, text=True, timeout=60, check=True, cwd=venv)
     package_file, config, prefix = result.stdout.split()

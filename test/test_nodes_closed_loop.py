@@ -9,7 +9,7 @@ from collections import Counter
 import pytest
 from ros_fixtures import RosSession, offline_closed_loop, ros, tracking_summary  # noqa: F401
 
-from kideepc_ros.core.config import load_controller_settings
+from kideepc_ros.core.params import load_controller_settings
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -12,7 +12,7 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
 
-from kideepc_ros.core.config import load_controller_settings, load_sim_settings
+from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.nodes import messages
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -14,8 +14,8 @@ from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from ros_fixtures import RosSession, ros  # noqa: F401
 
-from kideepc_ros.core.config import load_controller_settings
 from kideepc_ros.core.metrics import euclidean_errors
+from kideepc_ros.core.params import load_controller_settings
 from kideepc_ros.core.trace import TickRecord
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -17,7 +17,7 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.serialization import deserialize_message, serialize_message
 from ros_fixtures import RosSession, ros_session
 
-from kideepc_ros.core.config import load_controller_settings
+from kideepc_ros.core.params import load_controller_settings
 from kideepc_ros.core.trace import STATUS_NAME, TickRecord
 from kideepc_ros.nodes.messages import path, quaternion_yaw, stamp_seconds
 from kideepc_ros.nodes.path_cdr import PathSerializer

@@ -18,7 +18,7 @@ import pytest
 from geometry_msgs.msg import Twist
 from ros_fixtures import RosSession, ros, tracking_summary  # noqa: F401
 
-from kideepc_ros.core.config import load_controller_settings
+from kideepc_ros.core.params import load_controller_settings
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

@@ -15,15 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from ..bag import BagError
-from ..core.config import (
-    ConfigError,
-    ControllerSettings,
-    choices,
-    load_controller_settings,
-    load_sim_settings,
-)
+from ..core.config import ConfigError, ControllerSettings, choices
 from ..core.experiment import run_closed_loop
 from ..core.metrics import summarize, verdict
+from ..core.params import load_controller_settings, load_sim_settings
 from ..core.trace import Trace
 from ..report import comparison, plots
 from ..report.analysis import bag_robots, load_bag

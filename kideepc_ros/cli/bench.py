@@ -23,15 +23,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from ..core.config import (
-    ConfigError,
-    ControllerSettings,
-    choices,
-    load_controller_settings,
-    load_sim_settings,
-)
+from ..core.config import ConfigError, ControllerSettings, choices
 from ..core.experiment import run_closed_loop
 from ..core.metrics import summarize, timing_ms
+from ..core.params import load_controller_settings, load_sim_settings
 from ..report.comparison import json_safe
 from ..report.environment import machine_info
 from .common import HelpFormatter, no_progress, plain, positive_float, positive_int

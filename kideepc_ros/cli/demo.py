@@ -29,17 +29,10 @@ from typing import Any
 
 from ..bag.robots import SIM_CLOCK_TOPIC, recorder_topics, robot_topic
 from ..core import metrics
-from ..core.config import (
-    ConfigError,
-    ControllerSettings,
-    SimSettings,
-    choices,
-    load_controller_settings,
-    load_sim_settings,
-    read_params_file,
-)
+from ..core.config import ConfigError, ControllerSettings, SimSettings, choices
 from ..core.experiment import run_closed_loop
 from ..core.metrics import VERDICT_ERROR_RATIO, summarize, verdict
+from ..core.params import load_controller_settings, load_sim_settings, read_params_file
 from ..core.trace import TickRecord, Trace
 from ..launch import processes
 from ..launch.domain import lease_domain

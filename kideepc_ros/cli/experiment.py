@@ -14,18 +14,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from ..core.config import (
-    ConfigError,
-    ControllerSettings,
-    SimSettings,
-    choices,
-    load_controller_settings,
-    load_sim_settings,
-    path_options,
-    read_params_file,
-)
+from ..core.config import ConfigError, ControllerSettings, SimSettings, choices
+from ..core.dimensions import path_options
 from ..core.experiment import PlantChange, run_closed_loop
 from ..core.metrics import recovery, summarize
+from ..core.params import load_controller_settings, load_sim_settings, read_params_file
 from ..core.reference import TimedPath, reference_from_path
 from ..core.trace import Trace
 from ..core.wall_clock import LOADED, TimingModel, run_wall_clock

@@ -100,9 +100,9 @@ def parse_levels(text: str) -> list[tuple[float, float]]:
 
 def one_run(job: dict[str, Any]) -> dict[str, Any]:
     """One closed loop (runs in a worker process): its summary and the job's keys."""
-    from ..core.config import load_controller_settings, load_sim_settings
     from ..core.experiment import run_closed_loop
     from ..core.metrics import summarize
+    from ..core.params import load_controller_settings, load_sim_settings
 
     settings = load_controller_settings(job["config"], {
         **VARIANTS[job["method"]], "reference_period": job["period"]})

@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import ControllerSettings, pe_order
+from .config import ControllerSettings
 from .data import ColumnWindow, SlidingWindow, pe_rank
+from .dimensions import pe_order
 from .excitation import multisine
 from .identification import ArxModel, fit_arx
 from .model import N_INPUT, N_KIN, N_STATE

@@ -66,7 +66,7 @@ Two forms of the Hankel methods (``hankel_form``):
   those the data excites above its noise, ``m L + n + 1`` with the order n read off the data
   (:meth:`~kideepc_ros.core.data.HankelBasis._set_regression_basis`); it is the indirect
   end of the same bridge. DeePC (pca) uses the leading eigenvectors of
-  D D' with rank 1.3 (m L + n + 1) (measured, see :func:`~kideepc_ros.core.config.
+  D D' with rank 1.3 (m L + n + 1) (measured, see :func:`~kideepc_ros.core.dimensions.
   reduced_rank`) and follows its drifting subspace by one subspace-iteration step a slide.
 """
 
@@ -77,8 +77,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .config import ControllerSettings, kinematics_rule, reduced_rank
+from .config import ControllerSettings
 from .data import ColumnWindow, HankelBasis, hankel
+from .dimensions import kinematics_rule, reduced_rank
 from .identification import MAX_DELAY
 from .model import (
     N_DYN,

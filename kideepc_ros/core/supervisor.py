@@ -40,8 +40,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import ControllerSettings, path_options
+from .config import ControllerSettings
 from .controller import RecedingHorizonController, StepResult
+from .dimensions import path_options
 from .model import N_INPUT
 from .reference import TimedPath, reference_from_path
 from .trace import Health, Phase, TickRecord

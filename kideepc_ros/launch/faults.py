@@ -43,7 +43,8 @@ from rclpy.qos import QoSProfile
 from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 
-from ..core.config import load_controller_settings, load_sim_settings, min_data_length
+from ..core.dimensions import min_data_length
+from ..core.params import load_controller_settings, load_sim_settings
 from ..core.plants import make_plant
 from ..core.trace import STATUS_NAME, TickRecord
 from ..nodes import messages
@@ -69,7 +70,7 @@ STATE_FIELDS = ("x", "y", "theta", "v", "omega")
 
 def fast_parameters() -> tuple[str, ...]:
     """``-p`` overrides that keep a scenario short: the smallest data window the config
-    accepts (:func:`~kideepc_ros.core.config.min_data_length`)."""
+    accepts (:func:`~kideepc_ros.core.dimensions.min_data_length`)."""
     return (f"data_length:={min_data_length(load_controller_settings())}",)
 
 

@@ -36,15 +36,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from ..core.config import (
-    ConfigError,
-    config_dir,
-    constraints_text,
-    field_specs,
-    from_mapping,
-    read_params_file,
-    ros_type,
-)
+from ..core.config import ConfigError, constraints_text, field_specs, ros_type
+from ..core.params import config_dir, read_params_file
+from ..core.validation import from_mapping
 
 FINAL_REPLY_WAIT = 0.5
 """Wall seconds a finalized lifecycle node keeps spinning to answer the request that ended it."""
@@ -68,7 +62,7 @@ def parameter_descriptor(spec: dataclasses.Field) -> ParameterDescriptor:
     A numeric range goes into ``integer_range`` / ``floating_point_range`` (a missing end is
     the type's limit). ROS ranges are closed, so for an open lower bound ("> 0") the range
     holds the closed hull and ``additional_constraints`` the exact rule, which
-    :func:`~kideepc_ros.core.config.validate` enforces. Ranges of arrays only go into the text
+    :func:`~kideepc_ros.core.validation.validate` enforces. Ranges of arrays only go into the text
     (ROS applies ranges to scalars only).
     """
     meta = spec.metadata
@@ -95,7 +89,7 @@ def declare_settings(node: Node, settings_type: type, yaml_name: str) -> Any:
 
     Defaults come from the packaged ``config/<yaml_name>`` so a bare ``ros2 run`` runs the
     paper's configuration; ``--ros-args --params-file`` and ``-p`` override them. The values
-    are checked by :func:`~kideepc_ros.core.config.from_mapping` (whose error names the
+    are checked by :func:`~kideepc_ros.core.validation.from_mapping` (whose error names the
     parameter and its allowed range) before the descriptors with their ranges are attached,
     so a value out of range gets that message, not rclpy's.
 
