@@ -7,7 +7,7 @@ import pytest
 from kideepc_ros.core.dimensions import kinematics_rule
 from kideepc_ros.core.params import load_controller_settings
 from kideepc_ros.core.pose_residual import PoseResidual
-from kideepc_ros.core.problems import build_problem
+from kideepc_ros.core.problem_builders import build_problem
 
 pytestmark: list = []  # fast tier: no ROS, no install
 

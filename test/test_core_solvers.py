@@ -10,7 +10,7 @@ import pytest
 from kideepc_ros.core.controller import RecedingHorizonController
 from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.plants import make_plant
-from kideepc_ros.core.problems import build_problem
+from kideepc_ros.core.problem_builders import build_problem
 from kideepc_ros.core.solvers import IpoptSolver, ReducedRtiSolver, RtiSolver
 
 pytestmark: list = []  # fast tier: no ROS, no install

@@ -17,15 +17,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .buffered_function import BufferedFunction
 from .config import ControllerSettings
 from .data import ColumnWindow, SlidingWindow, pe_rank
 from .dimensions import pe_order
 from .excitation import multisine
 from .identification import ArxModel, fit_arx
 from .model import N_INPUT, N_KIN, N_STATE
-from .problems import StepData, TrueModel, build_problem
+from .problem_builders import build_problem
+from .problems import StepData, TrueModel
 from .reference import TimedPath, builtin_reference
-from .solvers import BufferedFunction, SolveResult, build_solver
+from .solvers import SolveResult, build_solver
 from .trace import Phase
 
 COLLECTING, TRACKING, RESYNC = Phase.COLLECTING, Phase.TRACKING, Phase.RESYNC

@@ -70,27 +70,19 @@ Two forms of the Hankel methods (``hankel_form``):
   reduced_rank`) and follows its drifting subspace by one subspace-iteration step a slide.
 """
 
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from .buffered_function import BufferedFunction
 from .config import ControllerSettings
-from .data import ColumnWindow, HankelBasis, hankel
-from .dimensions import kinematics_rule, reduced_rank
-from .identification import MAX_DELAY
-from .model import (
-    N_DYN,
-    N_INPUT,
-    N_KIN,
-    N_STATE,
-    UnicycleModel,
-    VelocityLagDynamics,
-    f_kin,
-    rollout_kinematics,
-)
+from .data import ColumnWindow, HankelBasis
+from .model import N_INPUT, N_KIN
 from .plants.analytic import Drive
 from .pose_residual import PoseResidual
 
@@ -161,7 +153,7 @@ class Problem:
     lbw: np.ndarray
     ubw: np.ndarray
     plan: ca.Function
-    pack: object
+    pack: Callable[[StepData], np.ndarray]
     initial_guess: np.ndarray
     shift_decision: bool = False
     hankel_depth: int = 0
@@ -200,141 +192,22 @@ class Problem:
         return w
 
 
-def _weights(settings: ControllerSettings) -> tuple[np.ndarray, np.ndarray]:
+def cost_weights(settings: ControllerSettings) -> tuple[np.ndarray, np.ndarray]:
     return np.sqrt(np.asarray(settings.q_weights)), np.sqrt(np.asarray(settings.r_weights))
 
 
-def _bound_rows(low: list[float], high: list[float], count: int) -> tuple[np.ndarray, ...]:
+def bound_rows(low: list[float], high: list[float], count: int) -> tuple[np.ndarray, ...]:
     return np.tile(low, count), np.tile(high, count)
 
 
-def _hankel_bounds(settings: ControllerSettings) -> tuple[np.ndarray, np.ndarray]:
+def hankel_bounds(settings: ControllerSettings) -> tuple[np.ndarray, np.ndarray]:
     """(lbg, ubg) of the Hankel methods' constraints, in their row order: the initial-window
     inputs and the affine 1 pinned (3e), (3f) (T_ini m + 1 rows), then the bounds (3g) on
     u_0..u_{N-1} and on x_dyn,1..x_dyn,N-1."""
     pinned = np.zeros(N_INPUT * settings.t_ini + 1)
-    u_low, u_high = _bound_rows(settings.u_min, settings.u_max, settings.horizon)
-    x_low, x_high = _bound_rows(settings.x_dyn_min, settings.x_dyn_max, settings.horizon - 1)
+    u_low, u_high = bound_rows(settings.u_min, settings.u_max, settings.horizon)
+    x_low, x_high = bound_rows(settings.x_dyn_min, settings.x_dyn_max, settings.horizon - 1)
     return (np.concatenate([pinned, u_low, x_low]), np.concatenate([pinned, u_high, x_high]))
-
-
-def build_kideepc(settings: ControllerSettings) -> Problem:
-    """KiDeePC (3a)-(3h): Hankel on (u, x_dyn), kinematics (3d) from the measured pose.
-
-    Decision ``w = alpha`` (T - L + 1). Predicted ``u = H_u,f alpha``, ``x_dyn,k =
-    H_x,k alpha`` for k = 1..N-1, ``x_dyn,0`` = measurement (3b); poses by the unicycle model.
-    """
-    n_ini, horizon, window = settings.t_ini, settings.horizon, settings.window
-    columns = settings.data_length - window + 1
-    sqrt_q, sqrt_r = _weights(settings)
-    alpha = ca.MX.sym("alpha", columns)
-    p_hu = ca.MX.sym("H_u", N_INPUT * window, columns)
-    p_hx = ca.MX.sym("H_xdyn", N_DYN * window, columns)
-    p_u_ini = ca.MX.sym("u_ini", N_INPUT * n_ini)
-    p_x_ini = ca.MX.sym("xdyn_ini", N_DYN * (n_ini + 1))
-    p_pose = ca.MX.sym("pose0", N_KIN)
-    p_ref = ca.MX.sym("ref", N_KIN, horizon)
-    p = ca.vertcat(ca.vec(p_hu), ca.vec(p_hx), p_u_ini, p_x_ini, p_pose, ca.vec(p_ref))
-
-    u_rows = ca.mtimes(p_hu, alpha)
-    x_rows = ca.mtimes(p_hx, alpha)
-    u_ini_pred, u_future = u_rows[: N_INPUT * n_ini], u_rows[N_INPUT * n_ini:]
-    n_x_ini = N_DYN * (n_ini + 1)
-    x_ini_pred, x_future = x_rows[:n_x_ini], x_rows[n_x_ini:]
-    x_dyn0 = p_x_ini[-N_DYN:]
-    x_dyn = ca.horzcat(x_dyn0, ca.reshape(x_future, N_DYN, horizon - 1))
-    poses = rollout_kinematics(p_pose, x_dyn, settings.sample_time, kinematics_rule(settings))
-    u_seq = ca.reshape(u_future, N_INPUT, horizon)
-    slack = x_ini_pred - p_x_ini
-
-    residual = ca.vertcat(
-        ca.vec(ca.diag(sqrt_q) @ (poses - p_ref)),
-        ca.vec(ca.diag(sqrt_r) @ u_seq),
-        np.sqrt(settings.lambda_alpha) * alpha,
-        np.sqrt(settings.lambda_sigma) * slack,
-    )
-    constraints = ca.vertcat(u_ini_pred - p_u_ini, ca.sum1(alpha) - 1.0, u_future, x_future)
-    lbg, ubg = _hankel_bounds(settings)
-    plan = ca.Function("plan", [alpha, p],
-                       [u_seq, x_dyn, ca.horzcat(p_pose, poses), ca.norm_2(slack)],
-                       ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
-
-    def pack(data: StepData) -> np.ndarray:
-        if data.columns is None:
-            hu = hankel(data.hankel_inputs, window)
-            hx = hankel(data.hankel_states[:, N_KIN:], window)
-        else:
-            hu, hx = data.columns.inputs, data.columns.state_rows(slice(N_KIN, N_STATE))
-        return np.concatenate([
-            hu.ravel(order="F"), hx.ravel(order="F"), data.past_inputs.ravel(),
-            data.past_states[:, N_KIN:].ravel(), data.past_states[-1, :N_KIN],
-            data.reference.ravel(),
-        ])
-
-    return Problem("kideepc", alpha, p, residual, constraints, lbg, ubg,
-                   np.full(columns, -np.inf), np.full(columns, np.inf), plan, pack,
-                   np.full(columns, 1.0 / columns), hankel_depth=window)
-
-
-def build_deepc(settings: ControllerSettings) -> Problem:
-    """Conventional DeePC: Hankel on u and the full state [p_x, p_y, theta, v, omega].
-
-    Same cost, slack, affine constraint (3f) and bounds as KiDeePC, no kinematic propagation:
-    the predicted poses are Hankel rows too, so the problem is a QP. The state needs the pose
-    at k = N for the cost, so its Hankel is one sample deeper (L + 1) and both use T - L
-    columns.
-    """
-    n_ini, horizon, window = settings.t_ini, settings.horizon, settings.window
-    columns = settings.data_length - window
-    sqrt_q, sqrt_r = _weights(settings)
-    alpha = ca.MX.sym("alpha", columns)
-    p_hu = ca.MX.sym("H_u", N_INPUT * window, columns)
-    p_hy = ca.MX.sym("H_x", N_STATE * (window + 1), columns)
-    p_u_ini = ca.MX.sym("u_ini", N_INPUT * n_ini)
-    p_y_ini = ca.MX.sym("x_ini", N_STATE * (n_ini + 1))
-    p_ref = ca.MX.sym("ref", N_KIN, horizon)
-    p = ca.vertcat(ca.vec(p_hu), ca.vec(p_hy), p_u_ini, p_y_ini, ca.vec(p_ref))
-
-    u_rows = ca.mtimes(p_hu, alpha)
-    y_rows = ca.mtimes(p_hy, alpha)
-    u_ini_pred, u_future = u_rows[: N_INPUT * n_ini], u_rows[N_INPUT * n_ini:]
-    n_y_ini = N_STATE * (n_ini + 1)
-    slack = y_rows[:n_y_ini] - p_y_ini
-    y_future = ca.reshape(y_rows[n_y_ini:], N_STATE, horizon)
-    poses = y_future[:N_KIN, :]
-    x_dyn_future = y_future[N_KIN:, :]
-    u_seq = ca.reshape(u_future, N_INPUT, horizon)
-
-    residual = ca.vertcat(
-        ca.vec(ca.diag(sqrt_q) @ (poses - p_ref)),
-        ca.vec(ca.diag(sqrt_r) @ u_seq),
-        np.sqrt(settings.lambda_alpha) * alpha,
-        np.sqrt(settings.lambda_sigma) * slack,
-    )
-    constraints = ca.vertcat(u_ini_pred - p_u_ini, ca.sum1(alpha) - 1.0, u_future,
-                             ca.vec(x_dyn_future[:, : horizon - 1]))
-    lbg, ubg = _hankel_bounds(settings)
-    pose0 = p_y_ini[-N_STATE:-N_DYN]
-    x_dyn0 = p_y_ini[-N_DYN:]
-    plan = ca.Function("plan", [alpha, p],
-                       [u_seq, ca.horzcat(x_dyn0, x_dyn_future[:, : horizon - 1]),
-                        ca.horzcat(pose0, poses), ca.norm_2(slack)],
-                       ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
-
-    def pack(data: StepData) -> np.ndarray:
-        if data.columns is None:
-            hu = hankel(data.hankel_inputs[:-1], window)
-            hy = hankel(data.hankel_states, window + 1)
-        else:
-            hu, hy = data.columns.inputs, data.columns.states
-        return np.concatenate([
-            hu.ravel(order="F"), hy.ravel(order="F"), data.past_inputs.ravel(),
-            data.past_states.ravel(), data.reference.ravel(),
-        ])
-
-    return Problem("deepc", alpha, p, residual, constraints, lbg, ubg,
-                   np.full(columns, -np.inf), np.full(columns, np.inf), plan, pack,
-                   np.full(columns, 1.0 / columns), hankel_depth=window + 1)
 
 
 @dataclass
@@ -360,6 +233,8 @@ class ReducedStructure:
         fill: ``StepData -> (p_nl, lin_offset, con_offset)``.
         pose: the same residual with its derivatives in z, in numpy (the solver's), or
             None.
+        g_plan: the plan of g (inputs, velocities, poses, slack norm), buffered; set by
+            the builder (:mod:`~kideepc_ros.core.problems_reduced`).
     """
 
     basis: HankelBasis
@@ -370,14 +245,14 @@ class ReducedStructure:
     lin_rows: np.ndarray
     lin_weights: np.ndarray
     con_rows: np.ndarray
-    fill: object
+    fill: Callable[[StepData], tuple[np.ndarray, np.ndarray, np.ndarray]]
     pose: PoseResidual | None = None
     p_nl: np.ndarray | None = None
     lin_offset: np.ndarray | None = None
     con_offset: np.ndarray | None = None
     _p: np.ndarray | None = None
     _p_version: int = -1
-    _plan: object = None
+    g_plan: BufferedFunction | None = None
 
     def prepare(self, data: StepData, warm: np.ndarray | None = None) -> np.ndarray | None:
         """Follow the data window and fill this step's values.
@@ -411,7 +286,7 @@ class ReducedStructure:
     def plan_values(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """Planned inputs (2, N), poses (N + 1, 3) and slack norm of ``z = w`` on the data
         last prepared: ``g = B z`` in numpy, then the small g-space plan Function."""
-        plan = self._plan
+        plan = self.g_plan
         np.matmul(self.basis.basis, w, out=plan.inputs[0])
         plan.inputs[1][:] = self.p_nl
         plan.inputs[2][:] = self.lin_offset
@@ -426,217 +301,6 @@ class ReducedStructure:
         return self.assemble()
 
 
-def _reduced_problem(name: str, settings: ControllerSettings, structure: ReducedStructure,
-                     n_rows: int, lbg: np.ndarray, ubg: np.ndarray, n_p_nl: int,
-                     plan_outputs) -> Problem:
-    """The symbolic problem of a :class:`ReducedStructure` (for IPOPT, the plan, checks)."""
-    rank = structure.rank
-    z = ca.MX.sym("z", rank)
-    p_b = ca.MX.sym("B", n_rows, rank)
-    p_m = ca.MX.sym("M_inv", rank, rank)
-    p_nl = ca.MX.sym("p_nl", n_p_nl)
-    p_lin = ca.MX.sym("lin_offset", structure.lin_rows.size)
-    p_con = ca.MX.sym("con_offset", structure.con_rows.size)
-    p = ca.vertcat(ca.vec(p_b), ca.vec(p_m), p_nl, p_lin, p_con)
-    g = ca.mtimes(p_b, z)
-    parts = []
-    if structure.nl is not None:
-        parts.append(structure.nl.call([g[structure.nl_rows.tolist()], p_nl])[0])
-    parts.append(structure.lin_weights * (g[structure.lin_rows.tolist()] - p_lin))
-    residual = ca.vertcat(*parts)
-    constraints = g[structure.con_rows.tolist()] - p_con
-    u_seq, x_dyn, poses, slack = plan_outputs(g, p_nl, p_lin)
-    plan = ca.Function("plan", [z, p], [u_seq, x_dyn, poses, ca.norm_2(slack)],
-                       ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
-    g_sym = ca.MX.sym("g", n_rows)
-    plan_g = ca.Function("plan_g", [g_sym, p_nl, p_lin],
-                         [ca.densify(e) for e in plan_outputs(g_sym, p_nl, p_lin)[:3]]
-                         + [ca.norm_2(plan_outputs(g_sym, p_nl, p_lin)[3])])
-    from .solvers import BufferedFunction  # noqa: PLC0415 (solvers imports this module)
-
-    structure._plan = BufferedFunction(plan_g.expand())
-    return Problem(name, z, p, residual, constraints, lbg, ubg, np.full(rank, -np.inf),
-                   np.full(rank, np.inf), plan, structure.pack, np.zeros(rank),
-                   hankel_depth=structure.basis.x_depth, lifted=structure,
-                   quadratic=settings.lambda_alpha * p_m)
-
-
-def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
-    """KiDeePC in the reduced form: decision ``z`` (r), prediction ``g = B z``.
-
-    Rows of g: ``u`` (L samples x 2), ``x_dyn`` (L x 2), 1. Everything of (3a)-(3h) is
-    written in g's rows as in :func:`build_kideepc`: ``u_k`` (k = 0..N-1) and ``x_dyn,k``
-    (k = 1..N-1) are future rows, ``x_dyn,0`` is the measurement (3b), poses come from the
-    unicycle model (3d), the slack sits on the initial-window state rows, (3e) pins the
-    initial-window input rows, (3f) pins the last row to 1, (3g) bounds future rows.
-    """
-    n_ini, horizon, window = settings.t_ini, settings.horizon, settings.window
-    rank = reduced_rank(settings)
-    sqrt_q, sqrt_r = _weights(settings)
-    n_rows = 4 * window + 1
-    x0 = 2 * window
-    u_ini = np.arange(0, N_INPUT * n_ini)
-    u_future = np.arange(N_INPUT * n_ini, N_INPUT * window)
-    x_ini = np.arange(x0, x0 + N_DYN * (n_ini + 1))
-    x_future = np.arange(x0 + N_DYN * (n_ini + 1), x0 + N_DYN * window)
-    one = np.array([n_rows - 1])
-
-    x_now = x0 + N_DYN * n_ini + np.arange(N_DYN)  # rows of x_dyn at k = 0
-    fitted = settings.initial_velocity == "fitted"
-    nl_rows = np.concatenate([x_now, x_future])
-    xf = ca.SX.sym("x_k", nl_rows.size)
-    p_nl = ca.SX.sym("p_nl", N_DYN + N_KIN + N_KIN * horizon)
-    x_dyn0 = xf[:N_DYN] if fitted else p_nl[:N_DYN]
-    pose0 = p_nl[N_DYN:N_DYN + N_KIN]
-    ref = ca.reshape(p_nl[N_DYN + N_KIN:], N_KIN, horizon)
-    x_dyn = ca.horzcat(x_dyn0, ca.reshape(xf[N_DYN:], N_DYN, horizon - 1))
-    poses = rollout_kinematics(pose0, x_dyn, settings.sample_time, kinematics_rule(settings))
-    r_nl = ca.vec(ca.diag(sqrt_q) @ (poses - ref))
-    nl = ca.Function("pose_residual", [xf, p_nl], [r_nl])
-    pose = PoseResidual(horizon, settings.sample_time, kinematics_rule(settings), sqrt_q,
-                        fitted)
-
-    lin_rows = np.concatenate([u_future, x_ini])
-    lin_weights = np.concatenate([np.tile(sqrt_r, horizon),
-                                  np.full(x_ini.size, np.sqrt(settings.lambda_sigma))])
-    con_rows = np.concatenate([u_ini, one, u_future, x_future])
-    lbg, ubg = _hankel_bounds(settings)
-    zeros_lin, zeros_con = np.zeros(u_future.size), np.zeros(u_future.size + x_future.size)
-
-    def fill(data: StepData):
-        measured = data.past_states[-1]
-        return (np.concatenate([measured[N_KIN:], measured[:N_KIN], data.reference.ravel()]),
-                np.concatenate([zeros_lin, data.past_states[:, N_KIN:].ravel()]),
-                np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
-
-    # Regression basis: every row from the inputs, the state at k = 0 (the current
-    # measurement's sample) and the affine 1: exactly m L + n + 1 regressors.
-    regressors = (np.concatenate([np.arange(N_INPUT * window), x_ini, one])
-                  if settings.basis_estimate != "pca" and rank == x_ini.size + 2 * window + 1
-                  else None)
-    basis = HankelBasis(window, window, np.arange(N_KIN, N_STATE), rank,
-                        settings.basis_refresh, settings.basis_gap,
-                        settings.basis_tracking == "on", np.concatenate([u_ini, one]),
-                        regressors)
-    basis.min_rank = min(rank, 2 * window + N_DYN + 1)  # the order is at least x_dyn's
-    structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl, nl_rows,
-                                 lin_rows, lin_weights, con_rows, fill, pose)
-
-    def plan_outputs(g, p_nl_sym, p_lin):
-        x_dyn_now = g[x_now.tolist()] if fitted else p_nl_sym[:N_DYN]
-        x_dyn_plan = ca.horzcat(x_dyn_now,
-                                ca.reshape(g[x_future.tolist()], N_DYN, horizon - 1))
-        pose0_sym = p_nl_sym[N_DYN:N_DYN + N_KIN]
-        poses_plan = rollout_kinematics(pose0_sym, x_dyn_plan, settings.sample_time,
-                                        kinematics_rule(settings))
-        slack = g[x_ini.tolist()] - p_lin[u_future.size:]
-        return (ca.reshape(g[u_future.tolist()], N_INPUT, horizon), x_dyn_plan,
-                ca.horzcat(pose0_sym, poses_plan), slack)
-
-    return _reduced_problem("kideepc", settings, structure, n_rows, lbg, ubg,
-                            int(p_nl.numel()), plan_outputs)
-
-
-def build_deepc_reduced(settings: ControllerSettings) -> Problem:
-    """Conventional DeePC in the reduced form: rows of g are ``u`` (L x 2), the full state
-    (L + 1 samples x 5) and 1. The residual is affine in g, so the problem is a QP in z."""
-    n_ini, horizon, window = settings.t_ini, settings.horizon, settings.window
-    rank = reduced_rank(settings)
-    sqrt_q, sqrt_r = _weights(settings)
-    n_rows = 2 * window + N_STATE * (window + 1) + 1
-    y0 = 2 * window
-    u_ini = np.arange(0, N_INPUT * n_ini)
-    u_future = np.arange(N_INPUT * n_ini, N_INPUT * window)
-    y_ini = np.arange(y0, y0 + N_STATE * (n_ini + 1))
-    future = y0 + N_STATE * (n_ini + 1) + N_STATE * np.arange(horizon)[:, None]  # k = 1..N
-    pose_rows = (future + np.arange(N_KIN)).ravel()
-    dyn_rows = (future[: horizon - 1] + np.arange(N_KIN, N_STATE)).ravel()
-    one = np.array([n_rows - 1])
-    lin_rows = np.concatenate([pose_rows, u_future, y_ini])
-    lin_weights = np.concatenate([np.tile(sqrt_q, horizon), np.tile(sqrt_r, horizon),
-                                  np.full(y_ini.size, np.sqrt(settings.lambda_sigma))])
-    con_rows = np.concatenate([u_ini, one, u_future, dyn_rows])
-    lbg, ubg = _hankel_bounds(settings)
-    zeros_u, zeros_con = np.zeros(u_future.size), np.zeros(u_future.size + dyn_rows.size)
-
-    def fill(data: StepData):
-        return (np.zeros(0),
-                np.concatenate([data.reference.ravel(), zeros_u, data.past_states.ravel()]),
-                np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
-
-    if settings.basis_estimate == "regression":
-        raise ValueError("basis_estimate: regression needs an LTI behaviour (KiDeePC); "
-                         "DeePC's full state is nonlinear")
-    basis = HankelBasis(window, window + 1, np.arange(N_STATE), rank, settings.basis_refresh,
-                        settings.basis_gap, settings.basis_tracking != "off",
-                        np.concatenate([u_ini, one]))
-    structure = ReducedStructure(basis, rank, settings.lambda_alpha, None, np.zeros(0, int),
-                                 lin_rows, lin_weights, con_rows, fill)
-    n_pose = pose_rows.size + u_future.size
-    y_future_rows = np.arange(future[0, 0], future[0, 0] + N_STATE * horizon)
-
-    def plan_outputs(g, p_nl_sym, p_lin):
-        y_ini_measured = p_lin[n_pose:]
-        y_future = ca.reshape(g[y_future_rows.tolist()], N_STATE, horizon)
-        x_dyn_plan = ca.horzcat(y_ini_measured[-N_DYN:], y_future[N_KIN:, : horizon - 1])
-        poses_plan = ca.horzcat(y_ini_measured[-N_STATE:-N_DYN], y_future[:N_KIN, :])
-        slack = g[y_ini.tolist()] - y_ini_measured
-        return (ca.reshape(g[u_future.tolist()], N_INPUT, horizon), x_dyn_plan, poses_plan,
-                slack)
-
-    return _reduced_problem("deepc", settings, structure, n_rows, lbg, ubg, 0, plan_outputs)
-
-
-def build_nmpc(settings: ControllerSettings) -> Problem:
-    """Model-based NMPC with the true plant model: the bound no data-driven method beats.
-
-    Decision ``w = u_0..u_{N-1}`` (2N, single shooting), same cost (3a) and bounds (3g).
-    The model follows ``kinematics``: ``euler`` is the paper's Euler-stepped plant (the sim
-    clock); ``trapezoidal`` (the wall clock, where the robot moves continuously) takes the
-    velocity lags' exact solution over each sample and the poses by the trapezoidal rule.
-    """
-    horizon = settings.horizon
-    sqrt_q, sqrt_r = _weights(settings)
-    model = UnicycleModel(VelocityLagDynamics(settings.sample_time, settings.model_tau_v,
-                                              settings.model_tau_omega))
-    w = ca.MX.sym("u", N_INPUT * horizon)
-    u_seq = ca.reshape(w, N_INPUT, horizon)
-    p_x0 = ca.MX.sym("x0", N_STATE)
-    p_ref = ca.MX.sym("ref", N_KIN, horizon)
-    p = ca.vertcat(p_x0, ca.vec(p_ref))
-    if kinematics_rule(settings) == "euler":  # the paper's Euler-stepped plant, exactly
-        states = [p_x0]
-        for k in range(horizon):
-            states.append(model.step(states[-1], u_seq[:, k]))
-        trajectory = ca.horzcat(*states)  # (5, N + 1), k = 0..N
-    else:
-        # A robot that moves continuously (the wall clock): the lags solved exactly over
-        # each held command, the poses by the same second-order rule as KiDeePC's (3d).
-        decay = ca.DM([np.exp(-settings.sample_time / settings.model_tau_v),
-                       np.exp(-settings.sample_time / settings.model_tau_omega)])
-        velocities = [p_x0[N_KIN:]]
-        for k in range(horizon):
-            velocities.append(u_seq[:, k] + decay * (velocities[-1] - u_seq[:, k]))
-        x_dyn = ca.horzcat(*velocities)  # (2, N + 1)
-        poses = rollout_kinematics(p_x0[:N_KIN], x_dyn, settings.sample_time,
-                                   "trapezoidal")[:, :horizon]
-        trajectory = ca.vertcat(ca.horzcat(p_x0[:N_KIN], poses), x_dyn)
-    poses = trajectory[:N_KIN, 1:]
-    residual = ca.vertcat(ca.vec(ca.diag(sqrt_q) @ (poses - p_ref)),
-                          ca.vec(ca.diag(sqrt_r) @ u_seq))
-    constraints = ca.vec(trajectory[N_KIN:, 1:horizon])
-    lbg, ubg = _bound_rows(settings.x_dyn_min, settings.x_dyn_max, horizon - 1)
-    lbw, ubw = _bound_rows(settings.u_min, settings.u_max, horizon)
-    plan = ca.Function("plan", [w, p],
-                       [u_seq, trajectory[N_KIN:, :horizon], trajectory[:N_KIN, :],
-                        ca.MX(0.0)], ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
-
-    def pack(data: StepData) -> np.ndarray:
-        return np.concatenate([data.past_states[-1], data.reference.ravel()])
-
-    return Problem("nmpc", w, p, residual, constraints, lbg, ubg, lbw, ubw, plan, pack,
-                   np.zeros(N_INPUT * horizon), shift_decision=True)
-
 
 @dataclass
 class ModelSlot:
@@ -646,108 +310,3 @@ class ModelSlot:
     values: np.ndarray
 
 
-def build_model_nmpc(settings: ControllerSettings, drive: Drive | None = None,
-                     delay: int = 0) -> Problem:
-    """NMPC with a model other than the nominal lags: the true plant's or an identified one.
-
-    ``drive`` given: the true model, the plant's :class:`~kideepc_ros.core.plants.Drive`
-    behind ``delay`` samples, stepped exactly as the lock-stepped plant is (Euler of Ts); its
-    internal state at k = 0 is reconstructed from the last two measured samples
-    (:meth:`Drive.internal_state`). ``drive`` None: the identified ARX model
-    (:mod:`~kideepc_ros.core.identification`) whose parameters sit in ``p`` and are set
-    through :attr:`Problem.model` after the collection. Decision, cost and bounds are
-    :func:`build_nmpc`'s; poses by ``kinematics`` as there.
-    """
-    horizon, ts, lag = settings.horizon, settings.sample_time, MAX_DELAY
-    sqrt_q, sqrt_r = _weights(settings)
-    identified = drive is None
-    size = 2 if identified else drive.size
-    if not identified and delay > settings.t_ini:
-        raise ValueError(f"a {delay}-sample delay needs t_ini >= {delay}")
-    past = lag if identified else delay
-    w = ca.MX.sym("u", N_INPUT * horizon)
-    u_seq = ca.reshape(w, N_INPUT, horizon)
-    p_x0 = ca.MX.sym("x0", N_STATE)
-    p_internal = ca.MX.sym("internal", size - N_DYN)
-    p_past = ca.MX.sym("u_past", N_INPUT, past)  # u_{-past..-1}
-    n_model = 6 + 2 * (lag + 1)
-    p_model = ca.MX.sym("model", n_model if identified else 0)
-    p_ref = ca.MX.sym("ref", N_KIN, horizon)
-    p = ca.vertcat(p_x0, p_internal, ca.vec(p_past), p_model, ca.vec(p_ref))
-    inputs = ca.horzcat(p_past, u_seq)  # column j is u_{j - past}
-    internal = ca.vertcat(p_x0[N_KIN:], p_internal)
-    velocities = [internal[:N_DYN]]
-    for k in range(horizon):
-        if identified:
-            a, b, c = p_model[0:2], p_model[2:4], p_model[4:6]
-            weights = ca.reshape(p_model[6:], N_INPUT, lag + 1)
-            applied = sum(weights[:, j] * inputs[:, k + past - j] for j in range(lag + 1))
-            internal = a * internal + b * applied + c
-        else:
-            internal = drive.discrete(internal, inputs[:, k + past - delay], ts)
-        velocities.append(internal[:N_DYN])
-    x_dyn = ca.horzcat(*velocities)  # (2, N + 1), k = 0..N
-    rule = kinematics_rule(settings)
-    if rule == "euler":
-        poses = [p_x0[:N_KIN]]
-        for k in range(horizon):
-            poses.append(f_kin(poses[-1], x_dyn[:, k], ts))
-        poses = ca.horzcat(*poses[1:])
-    else:
-        poses = rollout_kinematics(p_x0[:N_KIN], x_dyn, ts, rule)[:, :horizon]
-    residual = ca.vertcat(ca.vec(ca.diag(sqrt_q) @ (poses - p_ref)),
-                          ca.vec(ca.diag(sqrt_r) @ u_seq))
-    constraints = ca.vec(x_dyn[:, 1:horizon])
-    lbg, ubg = _bound_rows(settings.x_dyn_min, settings.x_dyn_max, horizon - 1)
-    lbw, ubw = _bound_rows(settings.u_min, settings.u_max, horizon)
-    plan = ca.Function("plan", [w, p],
-                       [u_seq, x_dyn[:, :horizon], ca.horzcat(p_x0[:N_KIN], poses),
-                        ca.MX(0.0)], ["w", "p"], ["u", "x_dyn", "poses", "slack_norm"])
-    slot = ModelSlot(np.zeros(n_model if identified else 0))
-    if identified:  # until identified: the nominal lags, no delay
-        slot.values = nominal_arx(settings).parameters(lag)
-
-    def pack(data: StepData) -> np.ndarray:
-        measured = data.past_states[-1]
-        extra = (np.zeros(0) if identified else
-                 drive.internal_state(data.past_states[-2, N_KIN:], measured[N_KIN:],
-                                      data.past_inputs[-1 - delay], ts))
-        return np.concatenate([measured, extra,
-                               data.past_inputs[data.past_inputs.shape[0] - past:].ravel(),
-                               slot.values, data.reference.ravel()])
-
-    problem = Problem("nmpc", w, p, residual, constraints, lbg, ubg, lbw, ubw, plan, pack,
-                      np.zeros(N_INPUT * horizon), shift_decision=True)
-    problem.model = slot if identified else None
-    return problem
-
-
-def nominal_arx(settings: ControllerSettings):
-    """The nominal lags (``model_tau_*``) as an ARX model: the identified NMPC's start."""
-    from .identification import ArxModel  # noqa: PLC0415
-
-    a = 1.0 - settings.sample_time / np.array([settings.model_tau_v, settings.model_tau_omega])
-    return ArxModel(a, 1.0 - a, np.zeros(2), np.zeros(2, int), np.zeros(2))
-
-
-BUILDERS = {"kideepc": build_kideepc, "deepc": build_deepc, "nmpc": build_nmpc}
-
-
-REDUCED_BUILDERS = {"kideepc": build_kideepc_reduced, "deepc": build_deepc_reduced}
-
-
-def build_problem(settings: ControllerSettings, truth: TrueModel | None = None) -> Problem:
-    """The problem of ``settings.method`` (in ``settings.hankel_form``), built once.
-
-    ``truth``: the plant's drive and input delay, for ``nmpc_model: true`` (required then).
-    """
-    if settings.method == "nmpc" and settings.nmpc_model == "identified":
-        return build_model_nmpc(settings)
-    if settings.method == "nmpc" and settings.nmpc_model == "true":
-        if truth is None:
-            raise ValueError("nmpc_model: true needs the plant's model (only the offline "
-                             "tools and ugv_sim know it)")
-        return build_model_nmpc(settings, truth.drive, truth.delay)
-    if settings.hankel_form == "reduced" and settings.method in REDUCED_BUILDERS:
-        return REDUCED_BUILDERS[settings.method](settings)
-    return BUILDERS[settings.method](settings)
