@@ -4,10 +4,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from kideepc_ros.core.builders import build_problem
 from kideepc_ros.core.dimensions import kinematics_rule
 from kideepc_ros.core.params import load_controller_settings
 from kideepc_ros.core.pose_residual import PoseResidual
-from kideepc_ros.core.problem_builders import build_problem
 
 pytestmark: list = []  # fast tier: no ROS, no install
 

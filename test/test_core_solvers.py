@@ -7,11 +7,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from kideepc_ros.core.builders import build_problem
 from kideepc_ros.core.controller import RecedingHorizonController
 from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.plants import make_plant
-from kideepc_ros.core.problem_builders import build_problem
-from kideepc_ros.core.solvers import IpoptSolver, ReducedRtiSolver, RtiSolver
+from kideepc_ros.core.reduced_rti_solver import ReducedRtiSolver
+from kideepc_ros.core.solvers import IpoptSolver, RtiSolver
 
 pytestmark: list = []  # fast tier: no ROS, no install
 

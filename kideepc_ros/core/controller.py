@@ -18,16 +18,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .buffered_function import BufferedFunction
+from .builders import build_problem, build_solver
 from .config import ControllerSettings
 from .data import ColumnWindow, SlidingWindow, pe_rank
 from .dimensions import pe_order
 from .excitation import multisine
 from .identification import ArxModel, fit_arx
 from .model import N_INPUT, N_KIN, N_STATE
-from .problem_builders import build_problem
 from .problems import StepData, TrueModel
 from .reference import TimedPath, builtin_reference
-from .solvers import SolveResult, build_solver
+from .solvers import SolveResult
 from .trace import Phase
 
 COLLECTING, TRACKING, RESYNC = Phase.COLLECTING, Phase.TRACKING, Phase.RESYNC
