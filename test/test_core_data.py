@@ -84,7 +84,8 @@ def test_multisine_refuses_an_order_it_cannot_reach():
 
 
 def test_hankel_basis_follows_the_sliding_window_incrementally():
-    from kideepc_ros.core.data import HankelBasis, SlidingWindow
+    from kideepc_ros.core.data import SlidingWindow
+    from kideepc_ros.core.hankel_basis import HankelBasis
 
     rng = np.random.default_rng(3)
     window = SlidingWindow(60, 2, 5)

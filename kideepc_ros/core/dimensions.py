@@ -69,7 +69,7 @@ def reduced_rank(settings: ControllerSettings) -> int:
     - KiDeePC: ``m L + p (T_ini + 1) + 1``, the regressors of its regression basis (every
       input, the initial window's velocities, the 1); the basis keeps ``m L + n + 1`` of
       these directions, the order n chosen from the data (n >= 2), see
-      :meth:`~kideepc_ros.core.data.HankelBasis._set_regression_basis`.
+      :meth:`~kideepc_ros.core.hankel_basis.HankelBasis._set_regression_basis`.
     - DeePC: ``1.3 (m L + n + 1)`` (n = 5), at most the number of columns. The full-state
       system is nonlinear (the poses), its Hankel has no exact low rank. Measured (1000
       tracking steps, noise-free, basis tracking on): r = 76 (the LTI bound) 1.34 m,

@@ -2,7 +2,7 @@
 
 Why compiled: the Woodbury update is about 30 000 multiply-adds, but in numpy it took eight
 calls (two projections, the capacitance, its 2 x 2 inverse, the outer product). See
-:meth:`~kideepc_ros.core.data.HankelBasis._slide`.
+:meth:`~kideepc_ros.core.hankel_basis.HankelBasis._slide`.
 """
 
 from __future__ import annotations

@@ -34,7 +34,7 @@ Two forms of the Hankel methods (``hankel_form``):
 - **reduced** (default): stack ``D = [H_u; H_x; 1']`` (rows x columns). Every prediction is
   ``g = D alpha``; the decision is ``z`` in R^r with ``g = B z`` for an orthonormal basis
   ``B`` (rows x r) of the data's behaviour, kept by
-  :class:`~kideepc_ros.core.data.HankelBasis`. For the min-norm alpha,
+  :class:`~kideepc_ros.core.hankel_basis.HankelBasis`. For the min-norm alpha,
   ``||alpha||^2 = z' (B' D D' B)^-1 z = z' M^-1 z``, so lambda_alpha ||alpha||^2 becomes the
   quadratic term ``lambda_alpha z' M^-1 z``; (3f) is the last row of g pinned to 1; the
   cost (3a), the slack rows, (3e), (3g) and the kinematics (3d) are written in g's rows
@@ -64,7 +64,7 @@ Two forms of the Hankel methods (``hankel_form``):
   velocity dynamics have order <= T_ini per channel is represented, not only the paper's
   first-order lags. Of that graph's ``m L + p (T_ini + 1) + 1`` directions the basis keeps
   those the data excites above its noise, ``m L + n + 1`` with the order n read off the data
-  (:meth:`~kideepc_ros.core.data.HankelBasis._set_regression_basis`); it is the indirect
+  (:meth:`~kideepc_ros.core.hankel_basis.HankelBasis._set_regression_basis`); it is the indirect
   end of the same bridge. DeePC (pca) uses the leading eigenvectors of
   D D' with rank 1.3 (m L + n + 1) (measured, see :func:`~kideepc_ros.core.dimensions.
   reduced_rank`) and follows its drifting subspace by one subspace-iteration step a slide.
@@ -81,7 +81,8 @@ import numpy as np
 
 from .buffered_function import BufferedFunction
 from .config import ControllerSettings
-from .data import ColumnWindow, HankelBasis
+from .data import ColumnWindow
+from .hankel_basis import HankelBasis
 from .model import N_INPUT, N_KIN
 from .plants.analytic import Drive
 from .pose_residual import PoseResidual
@@ -217,7 +218,7 @@ class ReducedStructure:
     The prediction is ``g = B z`` (rows of ``D = [H_u; H_x; 1']``). The cost is ``r' r +
     lambda_alpha z' M^-1 z`` with the residual ``r = [r_nl(g[nl_rows], p_nl);
     lin_weights * (g[lin_rows] - lin_offset)]`` and ``M^-1`` from
-    :class:`~kideepc_ros.core.data.HankelBasis`; the constraints are
+    :class:`~kideepc_ros.core.hankel_basis.HankelBasis`; the constraints are
     ``g[con_rows] - con_offset`` in static bounds. The per-step
     values (``p_nl``, ``lin_offset``, ``con_offset``) are filled by :meth:`prepare`; the
     symbolic problem reads them, with ``B`` and ``M^-1``, from ``p``.

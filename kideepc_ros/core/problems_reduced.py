@@ -12,8 +12,8 @@ import numpy as np
 
 from .buffered_function import BufferedFunction
 from .config import ControllerSettings
-from .data import HankelBasis
 from .dimensions import kinematics_rule, reduced_rank
+from .hankel_basis import HankelBasis
 from .model import N_DYN, N_INPUT, N_KIN, N_STATE, rollout_kinematics
 from .pose_residual import PoseResidual
 from .problems import Problem, ReducedStructure, StepData, cost_weights, hankel_bounds

@@ -94,7 +94,7 @@ class ReducedRtiSolver:
         to ``1e-9``. The QP is convex, so that step, with zero inequality multipliers, is
         then its exact solution; otherwise the QP solver decides the active set. The basis
         is rotated so that the equalities read ``R' d[:k] = b_e`` (see ``pinned_rows`` of
-        :class:`~kideepc_ros.core.data.HankelBasis`): ``d[:k]`` by a k x k solve, ``d[k:]``
+        :class:`~kideepc_ros.core.hankel_basis.HankelBasis`): ``d[:k]`` by a k x k solve, ``d[k:]``
         from the reduced (r - k) Hessian by a Cholesky solve, which reports an indefinite
         Hessian as well (compiled: :mod:`~kideepc_ros.core.kkt_kernel`). In tracking no
         bound is active in most steps, and this is several times cheaper than a QP solver
