@@ -5,16 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from kideepc_ros.core.odometry import OdomSample, carried_forward, fitted, interpolated
 from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.plants import make_plant
 from kideepc_ros.core.solvers import SolveResult
-from kideepc_ros.core.supervisor import (
-    OdomSample,
-    Supervisor,
-    carried_forward,
-    fitted,
-    interpolated,
-)
+from kideepc_ros.core.supervisor import Supervisor
 from kideepc_ros.core.trace import Health, Phase
 
 pytestmark: list = []  # fast tier: no ROS, no install

@@ -17,10 +17,11 @@ import numpy as np
 from .config import ControllerSettings, SimSettings
 from .controller import RecedingHorizonController
 from .excitation import excitation_report
+from .odometry import OdomSample
 from .plants import drive_for, input_delay, make_plant
 from .problems import TrueModel
 from .reference import TimedPath
-from .supervisor import OdomSample, Supervisor
+from .supervisor import Supervisor
 from .trace import Phase, TickRecord, Trace
 
 

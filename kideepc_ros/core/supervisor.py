@@ -19,10 +19,11 @@ Safety rules (each tick):
 - Wall clock: the data pairs ``(u_k, x_k)`` are on the controller's own schedule k Ts,
   whatever the odometry's rate and phase and whenever the tick started: ``x_k`` is the state
   at the scheduled time (for control: interpolated, or the newest sample carried forward;
-  for the data window, once the odometry after it has arrived: :func:`fitted`), ``u_k`` the
-  mean command the robot had over the period, from the publication times
-  (:meth:`Supervisor.commanded`). Ticks the timer skipped are filled in alike. A tick with no
-  odometry newer than the previous tick's counts a stamp mismatch (WARN). A pair whose time
+  for the data window, once the odometry after it has arrived:
+  :func:`~kideepc_ros.core.odometry.fitted`), ``u_k`` the mean command the robot had over
+  the period, from the publication times (:meth:`Supervisor.commanded`). Ticks the timer
+  skipped are filled in alike. A tick with no odometry newer than the previous tick's counts
+  a stamp mismatch (WARN). A pair whose time
   no two odometry samples at most ``odom_gap_tolerance`` apart bracket is used for control
   but kept out of the data window (counted as ``off_grid``): the window records a break, and
   no Hankel column spans it.
@@ -32,19 +33,26 @@ Safety rules (each tick):
 
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .config import ControllerSettings
 from .controller import RecedingHorizonController, StepResult
-from .dimensions import path_options
+from .data_pairing import COMMAND_LOG, applied_input, grid_states
 from .model import N_INPUT
-from .reference import TimedPath, reference_from_path
+from .odometry import (
+    HISTORY,
+    REBASE_SAMPLES,
+    OdomSample,
+    jump_reason,
+    odometry_problem,
+    state_at,
+)
+from .reference import TimedPath
+from .reference_gate import checked_reference, reference_size_problem
 from .trace import Health, Phase, TickRecord
 
 PE_RANK_TICKS = 200
@@ -53,35 +61,8 @@ keeps it out of the p99 tick); it is also evaluated
 whenever the phase changes (e.g. when tracking starts)."""
 
 
-REBASE_SAMPLES = 3
-"""Consecutive odometry samples, consistent with each other but not with the last accepted
-one, that make a re-based frame (a single outlier is a glitch)."""
-HISTORY = 16
-"""Odometry samples kept for interpolating the state at a past tick."""
-FIT_REACH = 0.05
-"""Odometry within this of a tick's time (s) enters the fit of its velocities (:func:`fitted`):
-about two samples each side at 50 Hz, close enough for a bent line to fit the lag's curve."""
-COMMAND_LOG = 8
-"""Commands remembered for the inputs the plant actually had over a sample period."""
 NOTE_TICKS = 20
 """Ticks a one-off event (a refused reference, a glitch) stays in the diagnostics (1 s)."""
-
-
-@dataclass(frozen=True)
-class OdomSample:
-    """One odometry message as numbers.
-
-    Attributes:
-        stamp: header stamp (s of ROS time).
-        state: ``[p_x, p_y, yaw, v, omega]`` (m, m, rad, m/s, rad/s), shape (5,).
-        received: when it arrived, on the same clock as the ticks (s); NaN if unknown.
-        problem: why the message itself is invalid (e.g. a zero quaternion), '' if it is not.
-    """
-
-    stamp: float
-    state: np.ndarray
-    received: float = math.nan
-    problem: str = ""
 
 
 @dataclass
@@ -103,84 +84,6 @@ class TickOutput:
     level: Health = Health.OK
     message: str = ""
     started: float = 0.0
-
-
-def interpolated(history: Sequence[OdomSample], when: float,
-                 widest: float) -> np.ndarray | None:
-    """The state at time ``when`` (s) interpolated between the samples of ``history`` (oldest
-    first) just before and just after it, or None when none brackets it within ``widest``
-    seconds. Positions and velocities linearly, the heading along the shorter way."""
-    after = next((i for i, sample in enumerate(history) if sample.stamp >= when), None)
-    if after is None:
-        return None
-    late = history[after]
-    if late.stamp == when or after == 0:
-        return late.state.copy() if late.stamp == when else None
-    early = history[after - 1]
-    span = late.stamp - early.stamp
-    if not 0.0 < span <= widest:
-        return None
-    share = (when - early.stamp) / span
-    state = early.state + share * (late.state - early.state)
-    state[2] = early.state[2] + share * _wrap(float(late.state[2] - early.state[2]))
-    return state
-
-
-def fitted(history: Sequence[OdomSample], when: float, widest: float, since: float,
-           switch: float, reach: float = FIT_REACH) -> np.ndarray | None:
-    """The state at ``when`` from the odometry around it, knowing that the command changed at
-    ``since`` (before ``when``) and at ``switch`` (at or after it).
-
-    The velocities are smooth between command changes and bend where one acts, so they are a
-    least-squares fit of ``a + b (t - when) + c max(0, t - switch)`` to the samples within
-    ``reach`` of ``when`` and after ``since`` (a line bent at ``switch``): exact to second
-    order without noise, and an average of several samples with it. Interpolating across the
-    bend instead misses the bend's share (about |du| / tau * dt / 2, 1-2 mm/s at 50 Hz
-    odometry), which is inconsistent data for the Hankel matrices. The pose is interpolated
-    (it does not bend), as are the velocities when fewer than three samples are in reach.
-    None when no two samples at most ``widest`` apart bracket ``when``.
-    """
-    pose = interpolated(history, when, widest)
-    if pose is None:
-        return None
-    near = [sample for sample in history
-            if since < sample.stamp and abs(sample.stamp - when) <= reach]
-    if len(near) < 3 or near[0].stamp > when:
-        return pose
-    t = np.array([sample.stamp - when for sample in near])
-    columns = [np.ones_like(t), t]
-    if t[-1] > switch - when:
-        columns.append(np.maximum(0.0, t - (switch - when)))
-    design = np.column_stack(columns)
-    velocities = np.array([sample.state[3:] for sample in near])
-    # lstsq reports the rank it found (matrix_rank's tolerance): no second SVD for it.
-    coefficients, _, rank, _ = np.linalg.lstsq(design, velocities, rcond=None)
-    if rank < design.shape[1]:
-        return pose
-    pose[3:] = coefficients[0]
-    return pose
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def carried_forward(state: np.ndarray, seconds: float) -> np.ndarray:
-    """The state ``seconds`` later under the unicycle model with v and omega held.
-
-    Args:
-        state: ``[p_x, p_y, theta, v, omega]`` (5,).
-        seconds: how far ahead (s), >= 0; 0 returns a copy.
-    """
-    out = np.array(state, dtype=float)
-    if seconds <= 0.0:
-        return out
-    v, omega = out[3], out[4]
-    heading = out[2] + 0.5 * omega * seconds  # midpoint heading: exact for straight lines
-    out[0] += seconds * v * math.cos(heading)
-    out[1] += seconds * v * math.sin(heading)
-    out[2] += seconds * omega
-    return out
 
 
 class Supervisor:
@@ -233,7 +136,7 @@ class Supervisor:
         """
         last = self._good
         usable = not sample.problem and bool(np.isfinite(sample.state).all())
-        jump = self._jump(last, sample) if usable and last is not None else ""
+        jump = jump_reason(last, sample, self.settings) if usable and last is not None else ""
         if not jump:
             self._odom = sample  # an invalid one too: the tick stops on it
             self._good = sample if usable else last
@@ -241,7 +144,7 @@ class Supervisor:
                 self._history.append(sample)
             self._candidates.clear()
             return
-        if self._candidates and self._jump(self._candidates[-1], sample):
+        if self._candidates and jump_reason(self._candidates[-1], sample, self.settings):
             self._candidates.clear()
         self._candidates.append(sample)
         if len(self._candidates) < REBASE_SAMPLES:
@@ -259,22 +162,6 @@ class Supervisor:
             self._awaiting_reference = True
             self._note(Health.WARN, f"odometry frame re-based ({jump})")
 
-    def _jump(self, before: OdomSample, after: OdomSample) -> str:
-        """Why ``after`` cannot follow ``before`` ('' if it can): it moved further than the
-        velocity bounds allow in the time between their stamps, plus the tolerance."""
-        settings = self.settings
-        dt = abs(after.stamp - before.stamp)
-        v_max = max(abs(settings.x_dyn_min[0]), abs(settings.x_dyn_max[0]))
-        w_max = max(abs(settings.x_dyn_min[1]), abs(settings.x_dyn_max[1]))
-        moved = float(np.hypot(*(after.state[:2] - before.state[:2])))
-        turned = abs(_wrap(float(after.state[2] - before.state[2])))
-        tolerance_xy, tolerance_theta = settings.odom_jump_tolerance
-        if moved > v_max * dt + tolerance_xy:
-            return f"moved {moved:.2f} m in {dt:.3f} s"
-        if turned > w_max * dt + tolerance_theta:
-            return f"turned {turned:.2f} rad in {dt:.3f} s"
-        return ""
-
     def _note(self, level: Health, text: str) -> None:
         """A one-off event, shown in the diagnostics of the next :data:`NOTE_TICKS` ticks."""
         self._events = [e for e in self._events if e[1] != text] + [(level, text, NOTE_TICKS)]
@@ -282,10 +169,10 @@ class Supervisor:
     def reference_size_ok(self, poses: int) -> bool:
         """Whether a reference of ``poses`` poses may be read at all (refused, with a note in
         the diagnostics, above ``max_reference_poses``): check before converting a message."""
-        if poses <= self.settings.max_reference_poses:
+        problem = reference_size_problem(poses, self.settings)
+        if not problem:
             return True
-        self._note(Health.ERROR, f"reference refused: {poses} poses > max_reference_poses "
-                   f"{self.settings.max_reference_poses}")
+        self._note(Health.ERROR, problem)
         return False
 
     def offer_reference(self, times: np.ndarray, xy: np.ndarray, frame: str = "",
@@ -305,36 +192,14 @@ class Supervisor:
             The reference followed (possibly slowed down, see ``infeasible_reference``), or
             None when it was refused; either way the reason is in the diagnostics.
         """
-        settings = self.settings
         if not self.reference_size_ok(len(times)):
             return None
-        if frame not in ("", odom_frame) and not settings.reference_any_frame:
-            self._note(Health.ERROR, f"reference refused: frame '{frame}' is not the "
-                       f"odometry's '{odom_frame}' (no tf here; reference_any_frame: true "
-                       "uses it as if it were)")
+        reference, notes = checked_reference(times, xy, frame, odom_frame, self.settings,
+                                             self._odom)
+        for level, text in notes:
+            self._note(level, text)
+        if reference is None:
             return None
-        try:
-            reference = reference_from_path(times, xy, **path_options(settings))
-        except ValueError as error:
-            self._note(Health.ERROR, f"reference refused: {error}")
-            return None
-        speeds = reference.speed_range()
-        v_bound, w_bound = settings.x_dyn_max
-        factor = max(speeds["v_max"] / v_bound, speeds["omega_max"] / w_bound)
-        if factor > 1.0:
-            if settings.infeasible_reference == "refuse":
-                self._note(Health.ERROR, f"reference refused: it needs v {speeds['v_max']:.2f} "
-                           f"m/s, omega {speeds['omega_max']:.2f} rad/s (bounds {v_bound:g}, "
-                           f"{w_bound:g})")
-                return None
-            reference = TimedPath(reference.times * factor, reference.xy, reference.heading)
-            self._note(Health.WARN, f"reference {factor:.2f}x too fast for the bounds: "
-                       f"followed {factor:.2f}x slower")
-        odom = self._odom
-        if odom is not None and np.isfinite(odom.state[:2]).all():
-            distance = float(np.hypot(*(reference.xy[0] - odom.state[:2])))
-            if distance > settings.reference_start_distance:
-                self._note(Health.WARN, f"reference starts {distance:.2f} m from the robot")
         self.core.set_reference(reference)
         self._awaiting_reference = False
         self._note(Health.OK, f"following a {len(times)}-pose reference of "
@@ -364,7 +229,8 @@ class Supervisor:
         settings = self.settings
         record = TickRecord(stamp=now, method=settings.method, jitter_ms=1e3 * jitter)
         output = TickOutput(np.zeros(N_INPUT), record, started=started)
-        problem, mismatch = self._check_odometry(now, record)
+        problem, mismatch = odometry_problem(self._odom, now, record, self.settings,
+                                             self.lockstep, self._used_stamp)
         if not problem and self._awaiting_reference:
             problem = ("the odometry frame was re-based: the reference given in the old "
                        "frame is dropped; send a new one on ~/reference")
@@ -397,7 +263,8 @@ class Supervisor:
             else:
                 scheduled = now - jitter
                 self._record_previous_tick(scheduled)
-                state = self.core.unwrap(self._state_at(scheduled, odom))
+                state = self.core.unwrap(state_at(self._history, scheduled, odom,
+                                                  settings.odom_gap_tolerance))
                 result = self.core.step(state, trusted=False)  # decided at the next tick
                 self._previous_tick = scheduled
             output.result = result
@@ -452,60 +319,6 @@ class Supervisor:
         return output
 
     # ---------------------------------------------------------------------- the rules
-    def _check_odometry(self, now: float, record: TickRecord) -> tuple[str, bool]:
-        """Why the odometry cannot be used ('' if it can) and, if it can, whether it is not
-        the odometry this tick expects (a stamp mismatch)."""
-        odom, settings = self._odom, self.settings
-        if odom is None:
-            return "no odometry yet", False
-        age = now - odom.stamp
-        record.odom_stamp = odom.stamp
-        record.odom_age_ms = 1e3 * age
-        if odom.problem:
-            return f"odometry is invalid: {odom.problem}", False
-        if not np.isfinite(odom.state).all():
-            return "odometry is not finite", False
-        if -age > settings.odom_future_tolerance:
-            return (f"odometry is stamped {-age:.3f} s ahead of the tick "
-                    f"(odom_future_tolerance {settings.odom_future_tolerance} s)"), False
-        received_age = now - odom.received if math.isfinite(odom.received) else age
-        if max(age, received_age) > settings.odom_timeout:
-            return (f"odometry is {max(age, received_age):.3f} s old (odom_timeout "
-                    f"{settings.odom_timeout} s)"), False
-        half = 0.5 * settings.sample_time
-        if self.lockstep:
-            return "", abs(age) > half
-        return "", self._used_stamp is not None and odom.stamp <= self._used_stamp
-
-    def _state_at(self, when: float, odom: OdomSample) -> np.ndarray:
-        """The state at ``when`` (a tick's scheduled time): interpolated when odometry on
-        both sides of it has arrived (a late tick), else the newest sample before it carried
-        forward (the unicycle with v and omega held)."""
-        if odom.stamp > when:
-            state = interpolated(self._history, when, self.settings.odom_gap_tolerance)
-            if state is not None:
-                return state
-        return carried_forward(odom.state, when - odom.stamp)
-
-    def _applied_input(self, start: float, end: float) -> np.ndarray:
-        """The mean command the plant had over ``[start, end]`` (s), from the publication
-        times: a command acts from when it was published until the next one (before the
-        first one remembered: zero)."""
-        total = np.zeros(N_INPUT)
-        in_force, since, pieces = np.zeros(N_INPUT), start, 0
-        for published, command in self._commands:
-            if published >= end:
-                break
-            if published > since:
-                total += in_force * (published - since)
-                pieces += 1
-                since = published
-            in_force = command
-        if not pieces:
-            return in_force.copy()  # one command over the whole period (no rounding)
-        total += in_force * (end - since)
-        return total / (end - start)
-
     def _record_previous_tick(self, scheduled: float) -> None:
         """Wall clock: the previous tick's pair enters the data window on the controller's
         own grid: the state at the previous tick's scheduled time, interpolated between the
@@ -519,25 +332,20 @@ class Supervisor:
         if previous is None:
             return
         period, widest = self.settings.sample_time, self.settings.odom_gap_tolerance
-        # On the timer's schedule, not the start times: a late tick is no skipped one.
-        skipped = max(0, round((scheduled - previous) / period) - 1)
-        grid = [previous + i * period for i in range(skipped + 1)]
-        switches = [t for t, _ in self._commands]
-        states = []
-        for when in grid:
-            since = max((t for t in switches if t < when), default=-math.inf)
-            switch = min((t for t in switches if t >= when), default=math.inf)
-            states.append(fitted(self._history, when, widest, since, switch))
+        grid, states = grid_states(self._history, self._commands, previous, scheduled, period,
+                                   widest)
+        skipped = len(grid) - 1
         trusted = all(state is not None for state in states)
         self.off_grid += not trusted
-        self.core.revise_pending(states[0], trusted, self._applied_input(grid[0], grid[0] + period))
+        self.core.revise_pending(states[0], trusted,
+                                 applied_input(self._commands, grid[0], grid[0] + period))
         if skipped:
             # The timer skipped these ticks (the previous one ran past them): their pairs are
             # filled in from the odometry and the command held meanwhile.
             self.skipped_ticks += skipped
             self.core.advance_reference(skipped)
             if trusted:
-                self.core.fill_skipped([(self._applied_input(when, when + period), state)
+                self.core.fill_skipped([(applied_input(self._commands, when, when + period), state)
                                         for when, state in zip(grid[1:], states[1:],
                                                                strict=True)])
 

@@ -29,9 +29,10 @@ import numpy as np
 from .config import ControllerSettings, SimSettings
 from .controller import RecedingHorizonController
 from .experiment import run_trace
+from .odometry import OdomSample
 from .plants import HeldCommand, make_plant
 from .reference import TimedPath
-from .supervisor import OdomSample, Supervisor
+from .supervisor import Supervisor
 from .trace import Phase, TickRecord, Trace
 
 

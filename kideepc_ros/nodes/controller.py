@@ -39,7 +39,8 @@ from rclpy.serialization import deserialize_message
 
 from ..core.config import ControllerSettings
 from ..core.controller import StepResult
-from ..core.supervisor import OdomSample, Supervisor
+from ..core.odometry import OdomSample
+from ..core.supervisor import Supervisor
 from ..core.trace import status_name
 from . import messages, realtime
 from .common import autostart, declare_settings, freeze_heap, keep_use_sim_time, run_node
