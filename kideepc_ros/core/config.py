@@ -77,8 +77,10 @@ class ControllerSettings:
                                 "D D'; regression: graph of the ridge least-squares predictor "
                                 "of the future velocities from the inputs, the initial "
                                 "window's velocities and 1, the order chosen from the data "
-                                "(needs the default hankel_rank); auto: regression for "
-                                "KiDeePC, pca for DeePC", choices=("auto", "pca", "regression"))
+                                "(needs the default hankel_rank); causal: the same with each "
+                                "future velocity regressed on the inputs before it only; "
+                                "auto: causal for KiDeePC, pca for DeePC",
+                                choices=("auto", "pca", "regression", "causal"))
     kinematics: str = _spec("auto", "-", "KiDeePC's pose propagation (3d): euler (the paper's, "
                             "exact for its Euler-stepped plant), trapezoidal (mean velocity "
                             "over each step: second order for a robot that moves "

@@ -54,6 +54,8 @@ class HankelBasis:
         pinned_rows: rows of g fixed by equality constraints (k of them). The basis is then
             rotated within its span so that only its first k columns have nonzeros there:
             the equalities fix ``z[:k]`` and leave ``z[k:]`` free (a cheap null space).
+        causal_mask: with ``regressor_rows``, bool (predicted rows, regressor rows): the
+            regressors each predicted row may use (:meth:`_causal_fit`); None: all.
     """
 
     _MAX_PENDING = 128
@@ -61,7 +63,8 @@ class HankelBasis:
     def __init__(self, u_depth: int, x_depth: int, x_columns: np.ndarray, rank: int,
                  refresh: int, gap: float = 0.0, track: bool = False,
                  pinned_rows: np.ndarray | None = None,
-                 regressor_rows: np.ndarray | None = None) -> None:
+                 regressor_rows: np.ndarray | None = None,
+                 causal_mask: np.ndarray | None = None) -> None:
         self.pinned_rows = None if pinned_rows is None else np.asarray(pinned_rows)
         self.regressor_rows = None if regressor_rows is None else np.asarray(regressor_rows)
         if self.regressor_rows is not None and self.regressor_rows.size != rank:
@@ -98,6 +101,9 @@ class HankelBasis:
         """Basis directions kept: ``m L + n + 1`` with the order n estimated from the data."""
         self.residual_variance = float("nan")
         """Per-row residual variance of the regression at its last fit from data."""
+        self.causal_mask = None if causal_mask is None else np.asarray(causal_mask, bool)
+        """Bool (predicted rows, regressor rows): the regressors each predicted row may use
+        (None: every one)."""
         metric_kernel.warm_up()
 
     # ------------------------------------------------------------------------- data
@@ -322,9 +328,12 @@ class HankelBasis:
         if not (prior and self._phi is not None):
             self._ridge_rr = self._noise_ridge(gram, others, g_xr, values, vectors)
         rho = self._ridge_rr
-        if prior and self._phi is not None:
-            target = target + rho * (self._phi @ vectors)
-        phi = (target / (values + rho)) @ vectors.T
+        if self.causal_mask is not None:
+            phi = self._causal_fit(g_rr, g_xr, rho, self._phi if prior else None)
+        else:
+            if prior and self._phi is not None:
+                target = target + rho * (self._phi @ vectors)
+            phi = (target / (values + rho)) @ vectors.T
         self._phi = phi
         graph = np.zeros((self.rows, rows.size))
         graph[rows] = np.eye(rows.size)
@@ -341,6 +350,28 @@ class HankelBasis:
         basis[:, self.kept:] = 0.0
         values[self.kept:] = 0.0
         self._set_basis(basis, values)
+
+    def _causal_fit(self, g_rr: np.ndarray, g_xr: np.ndarray, rho: float,
+                    prior: np.ndarray | None) -> np.ndarray:
+        """The ridge least-squares map with each predicted row regressed only on the
+        regressors :attr:`causal_mask` allows it (a future velocity on the inputs before
+        it): rows sharing a mask are solved together,
+        ``(G[a, a] + rho I) phi_a' = G[a, x]' (+ rho phi_0,a')``, ``a`` the allowed
+        regressors. The unconstrained fit gives future inputs weight on past outputs
+        wherever the data is noisy or nonlinear; this one cannot (causal SPC: Sader et al.,
+        "Causality-informed data-driven predictive control", 2023)."""
+        phi = np.zeros_like(g_xr)
+        groups: dict[bytes, list[int]] = {}
+        for i, row in enumerate(self.causal_mask):
+            groups.setdefault(row.tobytes(), []).append(i)
+        for rows in groups.values():
+            allowed = np.flatnonzero(self.causal_mask[rows[0]])
+            lhs = g_rr[np.ix_(allowed, allowed)] + rho * np.eye(allowed.size)
+            rhs = g_xr[np.ix_(rows, allowed)].T
+            if prior is not None:
+                rhs = rhs + rho * prior[np.ix_(rows, allowed)].T
+            phi[np.ix_(rows, allowed)] = np.linalg.solve(lhs, rhs).T
+        return phi
 
     NOISE_MARGIN = 4.0
     """A direction of the regression's basis is kept when the data's energy in it exceeds

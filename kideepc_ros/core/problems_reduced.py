@@ -105,10 +105,17 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
     regressors = (np.concatenate([np.arange(N_INPUT * window), x_ini, one])
                   if settings.basis_estimate != "pca" and rank == x_ini.size + 2 * window + 1
                   else None)
+    causal = None
+    if regressors is not None and settings.basis_estimate != "regression":
+        # x_dyn at k = 1..N-1 is regressed on the inputs before k only.
+        steps = np.arange(x_future.size) // N_DYN + 1
+        causal = np.ones((x_future.size, regressors.size), dtype=bool)
+        causal[:, : N_INPUT * window] = (
+            np.arange(N_INPUT * window)[None, :] < N_INPUT * (n_ini + steps)[:, None])
     basis = HankelBasis(window, window, np.arange(N_KIN, N_STATE), rank,
                         settings.basis_refresh, settings.basis_gap,
                         settings.basis_tracking == "on", np.concatenate([u_ini, one]),
-                        regressors)
+                        regressors, causal)
     basis.min_rank = min(rank, 2 * window + N_DYN + 1)  # the order is at least x_dyn's
     structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl, nl_rows,
                                  lin_rows, lin_weights, con_rows, fill, pose)
@@ -155,8 +162,9 @@ def build_deepc_reduced(settings: ControllerSettings) -> Problem:
                 np.concatenate([data.reference.ravel(), zeros_u, data.past_states.ravel()]),
                 np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
 
-    if settings.basis_estimate == "regression":
-        raise ValueError("basis_estimate: regression needs an LTI behaviour (KiDeePC); "
+    if settings.basis_estimate in ("regression", "causal"):
+        raise ValueError(f"basis_estimate: {settings.basis_estimate} needs an LTI behaviour "
+                         "(KiDeePC); "
                          "DeePC's full state is nonlinear")
     basis = HankelBasis(window, window + 1, np.arange(N_STATE), rank, settings.basis_refresh,
                         settings.basis_gap, settings.basis_tracking != "off",
