@@ -12,10 +12,12 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+import yaml
 from tqdm import tqdm
 
 from ..core.config import ConfigError, ControllerSettings, SimSettings, choices
 from ..core.dimensions import path_options
+from ..core.disturbance import RATIO, UNDISTURBED, episodes, has_disturbance
 from ..core.experiment import PlantChange, run_closed_loop
 from ..core.metrics import recovery, summarize
 from ..core.params import load_controller_settings, load_sim_settings, read_params_file
@@ -69,6 +71,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="seed of the excitation and the noise")
     parser.add_argument("--out", type=Path, default=Path("runs/experiment"),
                         help="output directory")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="set a controller parameter (YAML value; repeatable), e.g. "
+                        "'nmpc_model=identified'")
+    parser.add_argument("--sim-set", action="append", default=[], metavar="NAME=VALUE",
+                        help="set a ugv_sim parameter (YAML value; repeatable), e.g. "
+                        "'push=[40, 0.5, 0, 60]' or 'slippery_patch=[4.7, -1.4, 5.4, -0.4, "
+                        "0.01]'; with a push or a patch the undisturbed twin runs too and "
+                        "metrics.json reports each episode's recovery")
     parser.add_argument("--plant-change", type=_plant_change, metavar="T:TAU_V:TAU_OMEGA",
                         help="at tracking time T (s) the plant's lags become TAU_V, TAU_OMEGA "
                         "(s), unknown to the controller (e.g. 60:0.6:0.4, a payload); "
@@ -102,6 +112,17 @@ def _plant_change(text: str) -> PlantChange:
     if len(values) != 3 or not all(v > 0.0 and np.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"{text!r} is not T:TAU_V:TAU_OMEGA (three numbers > 0)")
     return PlantChange(*values)
+
+
+def _assignments(items: list[str], option: str) -> dict:
+    """``NAME=VALUE`` pairs (VALUE as YAML) -> overrides; validated when loaded."""
+    overrides = {}
+    for item in items:
+        name, separator, value = item.partition("=")
+        if not separator or not name.strip():
+            raise ConfigError(f"{option}: {item!r} is not NAME=VALUE")
+        overrides[name.strip()] = yaml.safe_load(value)
+    return overrides
 
 
 def _numbers(line: str) -> bool:
@@ -173,7 +194,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the experiment; exit status 0 (a ConfigError: 2, mapped by :func:`cli.main`)."""
     method = args.method or _config_method(args.config) or "all"
     methods = METHODS if method == "all" else (method,)
-    overrides: dict = {}
+    overrides: dict = _assignments(args.set, "--set")
     if args.solver:
         overrides["solver"] = args.solver
     if args.qp_solver:
@@ -187,7 +208,10 @@ def run(args: argparse.Namespace) -> int:
     sim_overrides: dict = {} if args.seed is None else {"noise_seed": args.seed}
     if args.plant:
         sim_overrides["plant"] = args.plant
+    sim_overrides.update(_assignments(args.sim_set, "--sim-set"))
     plant = load_sim_settings(args.sim_config, sim_overrides)
+    twin = (load_sim_settings(args.sim_config, {**sim_overrides, **UNDISTURBED})
+            if has_disturbance(plant) and not args.timing else None)
     settings = {m: load_controller_settings(args.config, {**overrides, "method": m})
                 for m in methods}
     reference = None
@@ -214,6 +238,11 @@ def run(args: argparse.Namespace) -> int:
             metrics["plant_change"] = {**recovery(trace, args.plant_change.time),
                                        "tau_v": args.plant_change.tau_v,
                                        "tau_omega": args.plant_change.tau_omega}
+        if twin is not None:
+            baseline = run_closed_loop(settings[method], twin, args.steps, reference)
+            metrics["undisturbed_mean_error_m"] = summarize(baseline)["mean_error_m"]
+            metrics["disturbances"] = [dataclasses.asdict(episode) for episode in episodes(
+                plant, trace, baseline, settings[method].sample_time)]
         metrics["solver"] = settings[method].solver
         results[method], traces[method] = metrics, trace
         _save_run(args.out / method, method, trace, metrics, settings[method])
@@ -230,6 +259,11 @@ def run(args: argparse.Namespace) -> int:
                   f"{change['before_m']:.4f} m before, worst {change['window_s']:g} s mean "
                   f"{change['peak_m']:.4f} m after, back within {change['ratio']:g}x after "
                   f"{change['recovered_after_s']:.1f} s")
+        for episode in metrics.get("disturbances", []):
+            print(f"{method:8s} {episode['kind']} {episode['start']:.1f}-{episode['end']:.1f} "
+                  f"s: peak error {episode['peak_m']:.4f} m (undisturbed "
+                  f"{episode['undisturbed_peak_m']:.4f}), back within {RATIO:g}x the "
+                  f"undisturbed error {episode['recovered_after_s']:.2f} s after its end")
     if len(methods) > 1:
         comparison.write(args.out, results)
         tracked = {m: trace.tracking() for m, trace in traces.items()}
