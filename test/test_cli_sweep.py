@@ -39,6 +39,10 @@ def test_an_interrupted_sweep_resumes_without_rerunning_finished_runs(tmp_path):
     assert second["table"] == first["table"] and figures(second) == figures(first)
     assert all(path.stat().st_mtime_ns == stamp for path, stamp in kept.items())
     assert sorted((out / "cells").glob("*.json")) == cells
+    pivot = (out / "sweep_by_method.md").read_text().splitlines()
+    assert pivot[2] == "| plant | loop [s] | noise (pose / twist std) | kideepc | nmpc |"
+    quiet = {(t["method"]): t["mean_error_m"] for t in first["table"] if t["pose_std"] == 0}
+    assert pivot[4] == f"| lag | 40 | 0 / 0 | {quiet['kideepc']:.4f} | {quiet['nmpc']:.4f} |"
 
 
 def test_an_edited_configuration_is_not_served_from_the_store(tmp_path):

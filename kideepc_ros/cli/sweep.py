@@ -152,10 +152,11 @@ def run(args: argparse.Namespace) -> int:
     write_json(args.out / "sweep.json", report)
     text = markdown(table, args.steps, args.seeds)
     (args.out / "sweep.md").write_text(text)
+    (args.out / "sweep_by_method.md").write_text(by_method(table, methods))
     plot(args.out / "sweep.png", table)
     print(text)
     print(f"written: {args.out / 'sweep.json'}, {args.out / 'sweep.md'}, "
-          f"{args.out / 'sweep.png'}")
+          f"{args.out / 'sweep_by_method.md'}, {args.out / 'sweep.png'}")
     return 0
 
 
@@ -320,6 +321,31 @@ def markdown(table: list[dict[str, Any]], steps: int, seeds: int) -> str:
                      f"{t['solver_failures']} | "
                      f"{t['mean_abs_du']:.4f} | {ratio} |")
     return "\n".join(lines) + "\n"
+
+
+def by_method(table: list[dict[str, Any]], methods: list[str]) -> str:
+    """The mean errors as one row per plant, loop period and noise level and one column per
+    method (failures in brackets; '–' where not run): the table to read first."""
+    cells: dict[tuple, dict[str, dict[str, Any]]] = {}
+    for t in table:
+        key = (t["plant"], t["period"], t["pose_std"], t["twist_std"])
+        cells.setdefault(key, {})[t["method"]] = t
+    lines = ["| plant | loop [s] | noise (pose / twist std) | " + " | ".join(methods) + " |",
+             "|---|---:|---:|" + "---:|" * len(methods)]
+    for (plant, period, pose, twist), row in cells.items():
+        values = []
+        for method in methods:
+            entry = row.get(method)
+            if entry is None:
+                values.append("–")
+                continue
+            failures = entry["solver_failures"]
+            values.append(f"{entry['mean_error_m']:.4f}" + (f" ({failures} f.)" if failures
+                                                             else ""))
+        lines.append(f"| {plant} | {period:g} | {pose:g} / {twist:g} | " + " | ".join(values)
+                     + " |")
+    return ("Mean Euclidean error [m] on the true position, per cell; (n f.): solver "
+            "failures.\n\n" + "\n".join(lines) + "\n")
 
 
 def plot(path: Path, table: list[dict[str, Any]]) -> Path:
