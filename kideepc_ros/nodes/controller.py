@@ -45,6 +45,7 @@ from ..core.trace import status_name
 from . import messages, realtime
 from .common import autostart, declare_settings, freeze_heap, keep_use_sim_time, run_node
 from .diagnostics_cdr import DiagnosticsPublisher
+from .odometry_cdr import OdometryReader
 from .path_cdr import PathPublisher, path_length
 from .ticks import LockstepTicks, WallTicks, tick_source
 
@@ -98,9 +99,12 @@ class ControllerNode(LifecycleNode):
         self._reference_paths = PathPublisher(self.reference_pub)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 100)
         self._diagnostics = DiagnosticsPublisher(self.diagnostics_pub)
+        self._odometry = OdometryReader()
         self._endpoints = [self.cmd_pub, self.predicted_pub, self.reference_pub,
                            self.diagnostics_pub,
-                           self.create_subscription(Odometry, "odom", self._on_odom, 10),
+                           # Raw: read by offsets, no message objects (odometry_cdr).
+                           self.create_subscription(Odometry, "odom", self._on_odom, 10,
+                                                    raw=True),
                            # Raw: a huge path is refused by its size, never converted.
                            self.create_subscription(Path, "~/reference", self._on_reference,
                                                     10, raw=True)]
@@ -177,14 +181,18 @@ class ControllerNode(LifecycleNode):
         return (messages.twist_stamped(u, stamp_ns) if self._stamped else messages.twist(u))
 
     # -------------------------------------------------------------------------- inputs
-    def _on_odom(self, msg: Odometry) -> None:
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    def _on_odom(self, data: bytes) -> None:
         # In lock-step the receive time says nothing (ROS time only moves with the sim).
         received = math.nan if self.lockstep else self.get_clock().now().nanoseconds * 1e-9
-        self._odom_frame = msg.header.frame_id or self._odom_frame
+        try:
+            odom = self._odometry.read(data)
+        except ValueError as error:
+            self.get_logger().error(f"odometry dropped: {error}", throttle_duration_sec=5.0)
+            return
+        stamp_ns = odom.stamp_ns
+        self._odom_frame = odom.frame_id or self._odom_frame
         self.supervisor.add_odometry(OdomSample(
-            stamp_ns * 1e-9, messages.odometry_state(msg), received,
-            messages.orientation_problem(msg.pose.pose.orientation)))
+            stamp_ns * 1e-9, odom.state, received, odom.orientation_problem))
         self._latest_odom_ns = stamp_ns
         if self.ticks is not None:  # inactive: the supervisor still sees the newest sample
             self.ticks.on_odometry(stamp_ns)

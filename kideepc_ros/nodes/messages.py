@@ -44,14 +44,19 @@ QUATERNION_TOLERANCE = 0.01
 """How far from 1 the norm of an orientation quaternion may be."""
 
 
-def orientation_problem(q: Quaternion) -> str:
-    """Why ``q`` is no rotation ('' if it is one): not finite, or its norm is not 1."""
-    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+def quaternion_problem(x: float, y: float, z: float, w: float) -> str:
+    """Why ``(x, y, z, w)`` is no rotation ('' if it is one): its norm is not 1."""
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
     if not math.isfinite(norm):
         return ""  # non-finite values are reported as such
     if abs(norm - 1.0) > QUATERNION_TOLERANCE:
         return f"orientation quaternion of norm {norm:.3f}"
     return ""
+
+
+def orientation_problem(q: Quaternion) -> str:
+    """Why ``q`` is no rotation ('' if it is one): see :func:`quaternion_problem`."""
+    return quaternion_problem(q.x, q.y, q.z, q.w)
 
 
 def odometry(state: np.ndarray, stamp_ns: int, pose_std: np.ndarray | None = None,
