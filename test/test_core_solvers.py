@@ -139,9 +139,11 @@ def test_problems_are_not_rebuilt_in_the_loop(monkeypatch):
         real = getattr(ca, name)
         monkeypatch.setattr(ca, name, lambda *a, _real=real, _name=name, **k:
                             built.append(_name) or _real(*a, **k))
+    results = []
     for _ in range(settings.data_length + 20):
-        plant.step(controller.step(plant.measure()).u)
-    assert controller.solves == 20
+        results.append(controller.step(plant.measure()))
+        plant.step(results[-1].u)
+    assert sum(result.solved for result in results) == 20
     assert built == []
 
 

@@ -17,6 +17,7 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.serialization import deserialize_message, serialize_message
 from ros_fixtures import RosSession, ros_session
 
+from kideepc_ros.core.model import wrap_angle
 from kideepc_ros.core.params import load_controller_settings
 from kideepc_ros.core.trace import STATUS_NAME, TickRecord
 from kideepc_ros.nodes.messages import path, quaternion_yaw, stamp_seconds
@@ -28,10 +29,6 @@ SETTINGS = load_controller_settings()
 TS = SETTINGS.sample_time
 TRACKING_TICKS = 30
 MIN_ODOMETRY = 50
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +78,7 @@ def test_odometry_frames_quaternion_and_twist(run: dict[str, Any]) -> None:
             assert msg.pose.pose.position.x == record.x
             assert msg.twist.twist.linear.x == record.v
             assert msg.twist.twist.angular.z == record.omega
-            assert abs(_wrap(quaternion_yaw(q) - record.theta)) < 1e-9
+            assert abs(wrap_angle(quaternion_yaw(q) - record.theta)) < 1e-9
     # The probe may miss the first ticks' diagnostics (the controller's writer matches the
     # probe a little after the probe sees it): every odometry inside the ticks it did see
     # must match its tick's state.

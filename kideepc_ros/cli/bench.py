@@ -29,6 +29,7 @@ from ..core.metrics import summarize, timing_ms
 from ..core.params import load_controller_settings, load_sim_settings
 from ..report.comparison import json_safe
 from ..report.environment import machine_info
+from ..report.markdown import table
 from .common import HelpFormatter, no_progress, plain, positive_float, positive_int
 
 # OSQP is left out of the defaults: at the paper's weights the condensed Hessian's condition
@@ -216,10 +217,10 @@ def growth_exponents(runs: list[dict]) -> list[dict]:
 
 def plot_sweep(report: dict, path: Path) -> None:
     """Tick (work) median and p99 against T, one line per group, log-log."""
-    import matplotlib  # noqa: PLC0415 (only needed with --sweep)
+    import matplotlib  # only needed with --sweep
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
 
     figure, axis = plt.subplots(figsize=(7.0, 4.5))
     groups: dict[tuple, list[dict]] = {}
@@ -257,37 +258,37 @@ def markdown(report: dict) -> str:
              f"{machine['python']}, CasADi {versions['casadi']}, numpy {versions['numpy']}, "
              f"{blas.get('name')} {blas.get('version')} (kernel {blas.get('core')}, "
              f"{blas.get('threads')} thread(s)). {report['steps']} tracking steps a run; "
-             "times in ms as median / p99 / max.",
-             "", "| method | solver | form | sweep | build [s] | solve [ms] | QP [ms] | "
-             "whole step [ms] | steps > Ts | mean error [m] | failures | speed-up vs IPOPT "
-             "(step median) | error vs IPOPT |",
-             "|---|---|---|---|---:|---|---|---|---:|---:|---:|---:|---:|"]
+             "times in ms as median / p99 / max.", ""]
 
     def fmt(t: dict) -> str:
         return f"{t['median']:.2f} / {t['p99']:.2f} / {t['max']:.1f}"
 
+    rows = []
     for r in report["runs"]:
         versus = r.get("vs_ipopt")
         sweep = ", ".join(f"{k}={v}" for k, v in r.get("sweep", {}).items()) or "–"
-        lines.append(
-            f"| {r['method']} | {r['solver']} | {r.get('form', '-')} | {sweep} | "
-            f"{r['build_s']:.2f} | {fmt(r['solve_ms'])} | "
-            f"{fmt(r['qp_ms'])} | {fmt(r['work_ms'])} | {r['steps_over_period']} | "
-            f"{r['mean_error_m']:.4f} | {r['solver_failures']} | "
-            + (f"{versus['work_median_speedup']:.1f}x | "
-               f"{100 * versus['error_relative_difference']:.1f} % |" if versus else "– | – |"))
+        rows.append([
+            r["method"], r["solver"], r.get("form", "-"), sweep, f"{r['build_s']:.2f}",
+            fmt(r["solve_ms"]), fmt(r["qp_ms"]), fmt(r["work_ms"]),
+            str(r["steps_over_period"]), f"{r['mean_error_m']:.4f}", str(r["solver_failures"]),
+            *((f"{versus['work_median_speedup']:.1f}x",
+               f"{100 * versus['error_relative_difference']:.1f} %") if versus else ("–", "–"))])
+    lines += table(["method", "solver", "form", "sweep", "build [s]", "solve [ms]", "QP [ms]",
+                    "whole step [ms]", "steps > Ts", "mean error [m]", "failures",
+                    "speed-up vs IPOPT (step median)", "error vs IPOPT"], rows,
+                   "llllrlllrrrrr")
     if report.get("growth"):
         lines += ["", "Growth of the whole-step median with T (least-squares fit of "
-                  "log median against log T):", "",
-                  "| method | solver | form | fixed | T | step median [ms] | exponent | "
-                  "largest / smallest T |", "|---|---|---|---|---|---|---:|---:|"]
-        for g in report["growth"]:
-            fixed = ", ".join(f"{k}={v}" for k, v in g["fixed"].items()) or "–"
-            lines.append(
-                f"| {g['method']} | {g['solver']} | {g['form']} | {fixed} | "
-                f"{', '.join(str(int(t)) for t in g['data_lengths'])} | "
-                f"{', '.join(f'{m:.2f}' for m in g['work_median_ms'])} | "
-                f"{g['exponent']:.2f} | {g['ratio_largest_to_smallest']:.2f}x |")
+                  "log median against log T):", ""]
+        lines += table(
+            ["method", "solver", "form", "fixed", "T", "step median [ms]", "exponent",
+             "largest / smallest T"],
+            ([g["method"], g["solver"], g["form"],
+              ", ".join(f"{k}={v}" for k, v in g["fixed"].items()) or "–",
+              ", ".join(str(int(t)) for t in g["data_lengths"]),
+              ", ".join(f"{m:.2f}" for m in g["work_median_ms"]),
+              f"{g['exponent']:.2f}", f"{g['ratio_largest_to_smallest']:.2f}x"]
+             for g in report["growth"]), "llllllrr")
     for s in report.get("skipped", []):
         lines.append(f"\nskipped {s['method']} {s['solver']} {s['form']} "
                      + ", ".join(f"{k}={v}" for k, v in s.items()

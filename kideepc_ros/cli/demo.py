@@ -37,6 +37,8 @@ from ..core.trace import TickRecord, Trace
 from ..launch import processes
 from ..launch.domain import lease_domain
 from ..launch.follow import TickFollower
+from ..launch.signals import StopRequest
+from ..report.markdown import table
 from .common import (
     HelpFormatter,
     empty_directory,
@@ -196,20 +198,6 @@ def _robot_commands(args: argparse.Namespace, settings: ControllerSettings, name
             _child(namespace, "ugv_sim"): processes.node_command("ugv_sim", sim)}
 
 
-class _StopRequest:
-    """SIGINT/SIGTERM recorded, not raised: the follow loops end at their next iteration
-    (a KeyboardInterrupt raised inside rclpy's C++ would surface as a RuntimeError)."""
-
-    def __init__(self) -> None:
-        self.signal = ""
-
-    def __call__(self, signum: int, _frame: Any) -> None:
-        self.signal = signal.Signals(signum).name
-
-    def __bool__(self) -> bool:
-        return bool(self.signal)
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the demo; 0 when the run completed and every child exited with 0 (a ConfigError:
     2, mapped by :func:`kideepc_ros.cli.main`)."""
@@ -230,7 +218,7 @@ def run(args: argparse.Namespace) -> int:
         where = (f"ws://127.0.0.1:{args.view_port}" if args.view_port
                  else f"the port in {out / 'logs' / 'view.log'}")
         print(f"view: Foxglove WebSocket on {where}; layout {layout_path()}", flush=True)
-    stop = _StopRequest()
+    stop = StopRequest()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     load = processes.start_load(args.load)
     try:
@@ -260,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_children(commands: dict[str, list[str]], domain_id: int, settings: ControllerSettings,
-                  duration: float, out: Path, stop: _StopRequest,
+                  duration: float, out: Path, stop: StopRequest,
                   robots: list[str] | None = None) -> dict[str, Any]:
     """Start the children, follow the ticks until ``duration``, stop them; what happened.
 
@@ -365,20 +353,21 @@ def _robots_table(report: dict[str, Any]) -> str:
     head = (f"kideepc demo: {report['robot_count']} robots, {report['method']} "
             f"({report['solver']}), {report['clock']} clock, {report['duration_s']:g} s of ROS "
             f"time in {report['wall_time_s']:.1f} s wall (domain {report['domain_id']})")
-    lines = [head, "| robot | mean error [m] | failures | deadline misses | stamp mismatches "
-             "| tick work median / p99 / max [ms] | ticks | verdict |",
-             "|---|---:|---:|---:|---:|---|---|---|"]
+    rows = []
     for namespace, r in report["robots"].items():
         w = r["work_ms"]
-        lines.append(f"| {namespace} | {r['mean_error_m']:.4f} | {r['failures']} | "
-                     f"{r['deadline_misses']} | {r['stamp_mismatches']} | {w['median']:.2f} / "
-                     f"{w['p99']:.2f} / {w['max']:.2f} | {r['ticks']}/{r['ticks_expected']} | "
-                     f"{r['verdict']} |")
+        rows.append([namespace, f"{r['mean_error_m']:.4f}", str(r["failures"]),
+                     str(r["deadline_misses"]), str(r["stamp_mismatches"]),
+                     f"{w['median']:.2f} / {w['p99']:.2f} / {w['max']:.2f}",
+                     f"{r['ticks']}/{r['ticks_expected']}", r["verdict"]])
     t = report["totals"]
-    lines.append(f"| total | {t['mean_error_m']:.4f} (mean; worst {t['max_mean_error_m']:.4f})"
-                 f" | {t['failures']} | {t['deadline_misses']} | {t['stamp_mismatches']} | "
-                 f"p99 worst {t['work_ms_p99_max']:.2f} | {t['ticks']}/{t['ticks_expected']} | "
-                 f"|")
+    rows.append(["total", f"{t['mean_error_m']:.4f} (mean; worst {t['max_mean_error_m']:.4f})",
+                 str(t["failures"]), str(t["deadline_misses"]), str(t["stamp_mismatches"]),
+                 f"p99 worst {t['work_ms_p99_max']:.2f}", f"{t['ticks']}/{t['ticks_expected']}",
+                 ""])
+    lines = [head, *table(["robot", "mean error [m]", "failures", "deadline misses",
+                           "stamp mismatches", "tick work median / p99 / max [ms]", "ticks",
+                           "verdict"], rows, "lrrrrlll")]
     codes = ", ".join(f"{k} {v}" for k, v in report["exit_codes"].items())
     lines.append(f"exit codes: {codes}")
     if report["error"]:
@@ -398,7 +387,7 @@ def _report(settings: ControllerSettings, clock: str, duration: float, out: Path
     summary = metrics.summarize(trace)
     run = trace.records
     last = run[-1] if run else TickRecord()
-    expected = round((run[-1].stamp - run[0].stamp) / settings.sample_time) + 1 if run else 0
+    expected = metrics.expected_ticks([r.stamp for r in run], settings.sample_time)
     bag = out / "bag"
     return {
         "method": settings.method, "solver": settings.solver, "clock": clock,

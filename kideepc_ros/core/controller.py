@@ -24,7 +24,7 @@ from .data import ColumnWindow, SlidingWindow, pe_rank
 from .dimensions import pe_order
 from .excitation import multisine
 from .identification import ArxModel, fit_arx
-from .model import N_INPUT, N_KIN, N_STATE
+from .model import N_INPUT, N_KIN, N_STATE, wrap_angle
 from .problems import StepData, TrueModel
 from .reference import TimedPath, builtin_reference
 from .solvers import SolveResult
@@ -77,12 +77,8 @@ class StepResult:
 def _heading_near(state: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """A copy of ``state`` (5,) with its heading on the unwrapped branch of ``reference``'s."""
     state = np.array(state, dtype=float)
-    state[2] = reference[2] + _wrap(state[2] - reference[2])
+    state[2] = reference[2] + wrap_angle(state[2] - reference[2])
     return state
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class RecedingHorizonController:
@@ -140,7 +136,6 @@ class RecedingHorizonController:
         self._plan_age = 0
         self.consecutive_failures = 0
         self.failures = 0
-        self.solves = 0
         self.rest_skips = 0
         """Tracking pairs not pushed into the data window: repeats of rest."""
         self._last_pushed_resting = False
@@ -210,7 +205,7 @@ class RecedingHorizonController:
         """The state with its heading unwrapped against the previous measurement."""
         state = np.array(state, dtype=float)
         if self._heading is not None:
-            state[2] = self._heading + _wrap(state[2] - self._heading)
+            state[2] = self._heading + wrap_angle(state[2] - self._heading)
         self._heading = float(state[2])
         return state
 
@@ -378,7 +373,6 @@ class RecedingHorizonController:
         solution = self.solver.solve(self._w, data, iterations)
         plan = self._evaluate_plan(solution.w, solution.parameters) if solution.success else None
         solution, plan = self._settle(solution, plan, data)
-        self.solves += 1
         result = StepResult(np.zeros(N_INPUT), TRACKING, solved=True, status=solution.status,
                             iterations=solution.iterations, solve_time=solution.solve_time,
                             qp_time=solution.qp_time,

@@ -4,6 +4,7 @@ the inputs and timing statistics. Offline runs, live runs and bags are all summa
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,12 @@ def timing_ms(seconds: np.ndarray) -> dict[str, float]:
     ms = 1000.0 * values
     return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)),
             "max": float(ms.max())}
+
+
+def expected_ticks(stamps: Sequence[float], sample_time: float) -> int:
+    """Ticks a clock of period ``sample_time`` (s) runs from the first of ``stamps`` (s) to
+    the last, both included (0 without stamps): what the received ticks are counted against."""
+    return round((stamps[-1] - stamps[0]) / sample_time) + 1 if stamps else 0
 
 
 def mean_abs_du(inputs: np.ndarray) -> float:

@@ -11,6 +11,7 @@ NMPC prediction model and the KiDeePC kinematic propagation (3d) share one defin
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -22,6 +23,12 @@ N_DYN = 2
 """Number of dynamic states [v, omega]."""
 N_STATE = N_KIN + N_DYN
 N_INPUT = 2
+
+
+def wrap_angle(angle: float) -> float:
+    """``angle`` (rad) wrapped into [-pi, pi): for differences of headings (the heading
+    itself is never wrapped)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _trig(theta):

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import ControllerSettings
+from .model import wrap_angle
 from .trace import TickRecord
 
 REBASE_SAMPLES = 3
@@ -158,11 +159,6 @@ def fitted(history: Sequence[OdomSample], when: float, widest: float, since: flo
         return pose
     pose[3:] = coefficients[0]
     return pose
-
-
-def wrap_angle(angle: float) -> float:
-    """``angle`` (rad) wrapped into [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def carried_forward(state: np.ndarray, seconds: float) -> np.ndarray:

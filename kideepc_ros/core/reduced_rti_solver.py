@@ -73,20 +73,16 @@ class ReducedRtiSolver:
         self._step = np.zeros(rank)
         kkt_kernel.warm_up()
         self._pinned: np.ndarray | None = None
-        self.equality_shortcut = True
-        """Try the equality-only KKT solve before the QP solver (exact when it is taken)."""
-        self.kkt_steps = 0
         self.line_search = True
         """Backtrack on a merit function (see :meth:`_damped`)."""
-        self.damped_steps = 0
         self.name = f"rti/{qp_solver}"
 
     def _equality_step(self, hessian: np.ndarray, gradient: np.ndarray, lba: np.ndarray,
                        uba: np.ndarray) -> int:
         """:data:`~kideepc_ros.core.kkt_kernel.SOLVED` with the QP's solution in
         ``self._step`` if no inequality is active at it;
-        :data:`~kideepc_ros.core.kkt_kernel.BOUND_ACTIVE` if one is (or there is no
-        shortcut: the QP solver decides); :data:`~kideepc_ros.core.kkt_kernel.INDEFINITE`
+        :data:`~kideepc_ros.core.kkt_kernel.BOUND_ACTIVE` if one is (or the basis has no
+        pinned rows: the QP solver decides); :data:`~kideepc_ros.core.kkt_kernel.INDEFINITE`
         if the Hessian is not positive definite on the directions the equalities leave free.
 
         Solves the QP with the equality constraints alone (the initial window (3e) and
@@ -100,7 +96,7 @@ class ReducedRtiSolver:
         bound is active in most steps, and this is several times cheaper than a QP solver
         call.
         """
-        if not self.equality_shortcut or self._pinned is None:
+        if self._pinned is None:
             return kkt_kernel.BOUND_ACTIVE
         return kkt_kernel.equality_step(hessian, gradient, self._pinned_inverse, lba, uba,
                                         self._eq, self._in, self._b_con_in, self._step)
@@ -170,7 +166,6 @@ class ReducedRtiSolver:
             if outcome == kkt_kernel.SOLVED:
                 step = self._step.copy()
                 status, success = "equality KKT, no bound active", True
-                self.kkt_steps += 1
             else:
                 h_in[:] = hessian.ravel()
                 g_in[:] = gradient
@@ -221,7 +216,6 @@ class ReducedRtiSolver:
             if self._merit(trial, trial_lin, regulariser, trial_con, trial_nl) <= before:
                 return step
             step = 0.5 * step
-        self.damped_steps += 1
         return step
 
     LINE_SEARCH_HALVINGS = 3

@@ -206,12 +206,6 @@ class Supervisor:
                    f"{reference.duration:.1f} s")
         return reference
 
-    def set_reference(self, reference: TimedPath) -> None:
-        """Follow ``reference`` from the next tracking step on (no checks: see
-        :meth:`offer_reference`)."""
-        self.core.set_reference(reference)
-        self._awaiting_reference = False
-
     def mark_gap(self) -> None:
         """The samples before and after now do not join up (e.g. ROS time jumped back)."""
         self.core.mark_gap()

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.metrics import expected_ticks
 from .fault_types import MUST_BE_FINITE, SATURATED, STATE_FIELDS, Command, Observation, Tick
 
 
@@ -29,8 +30,7 @@ def measure(obs: Observation, sample_time: float) -> dict[str, Any]:
     nan = (sum(not all(math.isfinite(u) for u in c.u) for c in commands)
            + sum(not _finite_record(t) for t in ticks))
     stamps = sorted({round(t.record.stamp, 6) for t in ticks if math.isfinite(t.record.stamp)})
-    expected = round((stamps[-1] - stamps[0]) / sample_time) + 1 if stamps else 0
-    missing_ticks = max(0, expected - len(stamps))
+    missing_ticks = max(0, expected_ticks(stamps, sample_time) - len(stamps))
     # Twists after the last status may be the shutdown's zero; count up to the last tick.
     last = ticks[-1].received if ticks else math.inf
     twists = sum(c.received <= last for c in commands)

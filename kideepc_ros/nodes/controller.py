@@ -84,7 +84,7 @@ class ControllerNode(LifecycleNode):
         s = self.settings
         try:
             self.supervisor = Supervisor(s)
-        except Exception as error:  # noqa: BLE001 - rclpy would swallow it without a word
+        except Exception as error:  # rclpy would swallow it without a word
             self.configure_error = error
             self.get_logger().error(f"configure failed: {error}")
             return FAILURE

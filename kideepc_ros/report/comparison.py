@@ -8,6 +8,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from .markdown import table
+
 PAPER = {
     "paper: KiDeePC": {"method": "kideepc", "steps": 5000, "mean_error_m": 0.036,
                        "solver_failures": 0},
@@ -86,14 +88,14 @@ def markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
     nothing).
     """
     columns = {**runs, **PAPER}
-    lines = ["| | " + " | ".join(columns) + " |", "|---|" + "---:|" * len(columns)]
-    timing = False
+    rows, timing = [], False
     for label, path, fmt in ROWS:
         cells = [_cell(c, path, fmt) for c in columns.values()]
         if all(cell == MISSING for cell in cells[:len(runs)]):
             continue
         timing |= fmt == "timing"
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        rows.append([label, *cells])
+    lines = table(["", *columns], rows, "l" + "r" * len(columns))
     if timing:
         lines += ["", TIMING_CAPTION]
     notes = [f"- {name}: {note}" for name, run in runs.items() for note in run.get("notes", [])]

@@ -30,6 +30,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from ..bag import message_definition
+from ..launch.signals import StopRequest
 from ..nodes.bag_ros import message_class
 from . import (
     FORWARDED_TOPICS,
@@ -140,20 +141,6 @@ class ViewNode(Node):
                                           "kideepc view", text))
 
 
-class _StopRequest:
-    """SIGINT/SIGTERM recorded, not raised (a KeyboardInterrupt inside rclpy's C++ would
-    surface as a RuntimeError): the spin loop ends at its next turn."""
-
-    def __init__(self) -> None:
-        self.signal = ""
-
-    def __call__(self, signum: int, _frame: Any) -> None:
-        self.signal = signal.Signals(signum).name
-
-    def __bool__(self) -> bool:
-        return bool(self.signal)
-
-
 def run_view(host: str, port: int, namespace: str = "") -> int:
     """Serve the view until SIGINT/SIGTERM; 0."""
     fox = foxglove.Context()
@@ -163,7 +150,7 @@ def run_view(host: str, port: int, namespace: str = "") -> int:
     print(f"  open it in the Foxglove app (Open connection -> Foxglove WebSocket -> {url}) or "
           f"at {server.app_url()}", flush=True)
     print(f"  layout: {layout_path()} (Foxglove: Layouts -> Import from file)", flush=True)
-    stop = _StopRequest()
+    stop = StopRequest()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     context = Context()
     rclpy.init(context=context, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")),
