@@ -1,6 +1,7 @@
 """``kideepc demo --robots 2`` on the sim clock, recorded, short: one bag with both robots'
-topics, ``kideepc analyze`` giving each robot the live report's figures, and a second run
-giving the same figures (one /clock from ``sim_clock``: deterministic like one robot)."""
+topics, ``kideepc analyze`` giving each robot the live report's figures, and a second run, in
+one fleet process (``--composition fleet``), giving the same figures (one /clock from
+``sim_clock``: deterministic like one robot, whatever process each node runs in)."""
 
 from __future__ import annotations
 
@@ -26,14 +27,14 @@ FIGURES = ("steps", "mean_error_m", "rms_error_m", "max_error_m", "mean_abs_du",
 """The figures of a run that do not depend on the machine (timings do)."""
 
 
-def _demo(out: Path) -> dict[str, Any]:
+def _demo(out: Path, *options: str) -> dict[str, Any]:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env.pop("ROS_DOMAIN_ID", None)  # the demo leases a domain of its own
     try:
         result = subprocess.run(
             [sys.executable, "-m", "kideepc_ros.cli", "demo", "--robots", "2", "--duration",
-             str(DURATION), "--out", str(out)], capture_output=True, text=True, timeout=600,
-            check=False, env=env, start_new_session=True)
+             str(DURATION), "--out", str(out), *options], capture_output=True, text=True,
+            timeout=600, check=False, env=env, start_new_session=True)
     finally:
         processes.clean_shared_memory()
     assert result.returncode == 0, result.stdout + result.stderr
@@ -82,7 +83,21 @@ def test_fleet_sim_clock_demo_is_recorded_analysed_and_repeatable(tmp_path: Path
                        for t in analysed["messages"]), "only this robot's topics"
         assert _figures(analysed) == pytest.approx(_figures(live["metrics"]), rel=1e-12), \
             namespace
-    again = _demo(tmp_path / "second")
+    assert report["composition"] == "processes"
+    assert report["resources"]["rss_mb_per_robot"] > 0
+
+    again = _demo(tmp_path / "second", "--composition", "fleet")
+    assert again["completed"] and again["composition"] == "fleet"
+    assert set(again["exit_codes"]) == {"fleet", "recorder", "sim_clock"}
+    assert not any(again["exit_codes"].values()), again["exit_codes"]
+    assert set(again["resources"]["children"]) == {"fleet", "recorder", "sim_clock"}
+    assert again["resources"]["rss_mb_robot_nodes"] > 0
+    log = (tmp_path / "second" / "logs" / "fleet.log").read_text()
+    for namespace in ("robot1", "robot2"):
+        assert f"[{namespace}.ugv_sim]: stopped at step" in log, log
+    assert log.count("; 0 steps without a fresh command") == 2, log
     for namespace, live in robots.items():
-        assert _figures(again["robots"][namespace]["metrics"]) == _figures(live["metrics"]), \
-            namespace
+        fleet = again["robots"][namespace]
+        assert fleet["ticks"] == live["ticks"] and fleet["stamp_mismatches"] == 0
+        assert _figures(fleet["metrics"]) == _figures(live["metrics"]), namespace
+    assert bag_topics(tmp_path / "second" / "bag")["/robot2/odom"][1] > 0

@@ -12,6 +12,12 @@ writing every robot's topics into the one bag (:mod:`kideepc_ros.bag.robots`), a
 clock ``sim_clock``: each sim publishes its own time in its namespace and ``sim_clock`` the
 earliest as ``/clock``, so ROS time steps when every robot's step is done and a fleet's run
 is as deterministic as one robot's.
+
+``--composition fleet`` hosts every controller and sim in one process instead
+(:mod:`kideepc_ros.nodes.fleet`: one rclpy context, one executor, the libraries loaded once),
+the recorder and ``sim_clock`` still their own. The report gives the node processes' resident
+memory (in total and a robot) and the scheduling they ran under, sampled when the run has
+lasted its duration.
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ from ..core.experiment import run_closed_loop
 from ..core.metrics import VERDICT_ERROR_RATIO, summarize, verdict
 from ..core.params import load_controller_settings, load_sim_settings, read_params_file
 from ..core.trace import TickRecord, Trace
-from ..launch import processes
+from ..launch import processes, resources
 from ..launch.domain import lease_domain
 from ..launch.follow import TickFollower
 from ..launch.signals import StopRequest
@@ -57,6 +63,11 @@ FLEET_STEP_TIMEOUT = 30.0
 """Sim clock, several robots: each sim's ``step_timeout`` (wall s). Its wait for the command
 of a step includes the other robots' steps (ROS time waits for the slowest) and, at the
 start, their start-up; a step that timed out would make the run depend on the machine."""
+COMPOSITIONS = ("processes", "fleet")
+"""``--composition``: one process per node, or every robot's nodes in one fleet process."""
+FLEET_STOP_TIMEOUT = 1.0
+"""Wall seconds a fleet process is given to stop per robot (each controller waits for its
+zero command to be acknowledged), on top of a process's usual 10 s."""
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -90,6 +101,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "/robot<i>, and report each; one bag with every robot's topics, and "
                         "on the sim clock one /clock that steps when every robot's step is "
                         "done (sim_clock)")
+    parser.add_argument("--composition", choices=COMPOSITIONS, default="processes",
+                        help="processes: every node its own process (default); fleet: every "
+                        "robot's controller and sim in one process, one executor "
+                        "(kideepc_ros.nodes.fleet), the recorder and sim_clock their own")
     parser.add_argument("--view", action="store_true",
                         help="serve a live Foxglove view of the run beside it (kideepc view; "
                         "robot 1 of --robots)")
@@ -163,8 +178,16 @@ def _commands(args: argparse.Namespace, settings: ControllerSettings,
         commands["view"] = [sys.executable, "-m", "kideepc_ros.cli", "view", "--port",
                             str(args.view_port), *(["--namespace", robots[0]] if robots[0]
                                                    else [])]
+    hosted: list[tuple[str, list[str]]] = []
     for namespace in robots:
-        commands.update(_robot_commands(args, settings, namespace, record))
+        nodes = _robot_nodes(args, settings, namespace, record)
+        if getattr(args, "composition", "processes") == "fleet":
+            hosted += nodes.values()
+        else:
+            commands.update({child: processes.node_command(*node)
+                             for child, node in nodes.items()})
+    if hosted:  # the sims start once the demo (and the recorder) see the controllers
+        commands["fleet"] = processes.fleet_command(hosted, 1 + int(record))
     if record:
         recorder = ["-p", f"output:={(out / 'bag').resolve()}"]
         if robots != [""]:  # every robot's topics (the run's own are /odom, ...: one robot's)
@@ -179,8 +202,9 @@ def _commands(args: argparse.Namespace, settings: ControllerSettings,
     return commands
 
 
-def _robot_commands(args: argparse.Namespace, settings: ControllerSettings, namespace: str,
-                    record: bool) -> dict[str, list[str]]:
+def _robot_nodes(args: argparse.Namespace, settings: ControllerSettings, namespace: str,
+                 record: bool) -> dict[str, tuple[str, list[str]]]:
+    """A robot's controller and sim: child name -> (node, its ``--ros-args`` tokens)."""
     remap = ["-r", f"__ns:={namespace}"] if namespace else []
     controller = [*remap, *_params_file(args, "controller"), "-p", f"method:={settings.method}",
                   "-p", f"clock_mode:={args.clock}"]
@@ -194,8 +218,8 @@ def _robot_commands(args: argparse.Namespace, settings: ControllerSettings, name
                     "-p", f"step_timeout:={FLEET_STEP_TIMEOUT}"]
     if record:  # the sim's first step waits until the recorder sees odom and its clock too
         sim += ["-p", "subscribers:=2"]
-    return {_child(namespace, "controller"): processes.node_command("controller", controller),
-            _child(namespace, "ugv_sim"): processes.node_command("ugv_sim", sim)}
+    return {_child(namespace, "controller"): ("controller", controller),
+            _child(namespace, "ugv_sim"): ("ugv_sim", sim)}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -232,19 +256,38 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(s, handler)
     if robots > 1:
         report = _robots_report(settings, args, duration, out, lease.domain_id, outcome)
+        _add_process_facts(report, args, outcome)
         write_json(out / "demo.json", report)
-        print(_robots_table(report))
+        print(_robots_table(report) + _process_facts_text(report))
         if outcome["interrupted"]:
             return 130
         return 0 if report["completed"] and not any(report["exit_codes"].values()) else 1
     report = _report(settings, args.clock, duration, out, lease.domain_id, outcome)
     report["load_processes"] = args.load
     _judge(report, settings, args)
+    _add_process_facts(report, args, outcome)
     write_json(out / "demo.json", report)
-    print(_table(report))
+    print(_table(report) + _process_facts_text(report))
     if outcome["interrupted"]:
         return 130
     return 0 if report["completed"] and not any(report["exit_codes"].values()) else 1
+
+
+def _add_process_facts(report: dict[str, Any], args: argparse.Namespace,
+                       outcome: dict[str, Any]) -> None:
+    """How the nodes ran: ``composition`` and ``resources`` (memory, scheduling)."""
+    report["composition"] = getattr(args, "composition", "processes")
+    report["resources"] = outcome.get("resources")
+    if report["resources"]:
+        report["scheduling"] = report["resources"]["scheduling"]
+
+
+def _process_facts_text(report: dict[str, Any]) -> str:
+    """The report's line on the processes (after the table)."""
+    facts = report.get("resources")
+    where = ("one fleet process" if report["composition"] == "fleet"
+             else "one process per node")
+    return f"\n{where}: {resources.text(facts)}" if facts else f"\n{where}"
 
 
 def _run_children(commands: dict[str, list[str]], domain_id: int, settings: ControllerSettings,
@@ -254,8 +297,10 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
 
     ``robots``: the robots' namespaces (default: one robot, no namespace)."""
     robots = robots or [""]
+    fleet = "fleet" in commands
     controllers = [_child(ns, "controller") for ns in robots]
     sims = [_child(ns, "ugv_sim") for ns in robots]
+    robot_nodes = ["fleet"] if fleet else [*controllers, *sims]
     env = processes.isolated_env(domain_id)
     children: dict[str, subprocess.Popen] = {}
     follower = TickFollower(domain_id, stop)
@@ -273,37 +318,47 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
             launch("view")
         if "recorder" in commands:
             launch("recorder")
-        for name in controllers:
+        if fleet:  # it starts its sims once this process and the recorder see its controllers
+            if "sim_clock" in commands:
+                launch("sim_clock")
+            launch("fleet")
+        for name in controllers if not fleet else []:
             launch(name)
         # The controllers' endpoints appear once their solvers are built; this process and
-        # the recorder subscribe to them before the sims (and so the run) start.
-        if not follower.wait(lambda: follower.matched(len(controllers)), START_TIMEOUT,
-                             children):
+        # the recorder subscribe to them before the sims (and so the run) start. A fleet
+        # builds its controllers one after the other.
+        if not follower.wait(lambda: follower.matched(len(controllers)),
+                             START_TIMEOUT * (len(controllers) if fleet else 1), children):
             outcome["error"] = follower.error or "the controller did not come up"
             return outcome
-        if "recorder" in commands and not follower.wait(
+        if not fleet and "recorder" in commands and not follower.wait(
                 lambda: follower.node.count_subscribers("/diagnostics") >= 2
                 and all(follower.node.count_subscribers(robot_topic(ns, "cmd_vel")) >= 1
                         for ns in robots), 10.0, children):
             print("warning: the recorder has not subscribed to the controller's topics",
                   file=sys.stderr)
-        if "sim_clock" in commands:
+        if "sim_clock" in commands and not fleet:
             launch("sim_clock")
-        for name in sims:
+        for name in sims if not fleet else []:
             launch(name)
         outcome["completed"] = follower.follow(
             duration, settings.sample_time, children, STALL_TIMEOUT,
             nodes=[f"{ns}/controller" for ns in robots] if robots != [""] else None)
         outcome["error"] = follower.error
+        outcome["resources"] = resources.summary(  # near the end, everything still running
+            resources.sample({name: child.pid for name, child in children.items()}),
+            robot_nodes, len(robots))
     except KeyboardInterrupt:
         stop.signal = stop.signal or "SIGINT"
     finally:
         if stop:
             outcome["interrupted"] = True
             outcome["error"] = f"interrupted ({stop.signal})"
-        for name in (*controllers, "recorder", *sims, "sim_clock", "view"):
+        for name in (*controllers, "fleet", "recorder", *sims, "sim_clock", "view"):
             if name in children:
-                outcome["exit_codes"][name] = processes.stop(children[name])
+                outcome["exit_codes"][name] = processes.stop(
+                    children[name], 10.0 + FLEET_STOP_TIMEOUT * len(robots) if name == "fleet"
+                    else 10.0)
         follower.close()
         processes.clean_shared_memory()
         outcome["wall_time_s"] = time.monotonic() - start

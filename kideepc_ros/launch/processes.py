@@ -20,6 +20,7 @@ NODE_MODULES = {
     "recorder": "kideepc_ros.nodes.recorder",
     "replay": "kideepc_ros.nodes.replay",
     "sim_clock": "kideepc_ros.nodes.sim_clock",
+    "fleet": "kideepc_ros.nodes.fleet",
 }
 
 
@@ -39,6 +40,16 @@ def node_command(name: str, ros_args: list[str] | None = None) -> list[str]:
     if ros_args:
         command += ["--ros-args", *ros_args]
     return command
+
+
+def fleet_command(nodes: list[tuple[str, list[str]]], diagnostics_subscribers: int = 0,
+                  threads: int = 1) -> list[str]:
+    """Command line of one process hosting ``nodes`` ((name, ros_args) pairs, what
+    :func:`node_command` would give each; :mod:`kideepc_ros.nodes.fleet`)."""
+    from ..nodes.fleet import command_args  # rclpy: only where a fleet is started
+
+    return [sys.executable, "-m", NODE_MODULES["fleet"],
+            *command_args(nodes, diagnostics_subscribers, threads)]
 
 
 def start(command: list[str], env: dict[str, str], log_path: Path | None = None,

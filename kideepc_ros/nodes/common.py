@@ -11,6 +11,7 @@ callbacks half-way.)
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import gc
 import math
@@ -31,6 +32,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy._rclpy_pybind11 import RCLError  # what rclpy.init raises on bad --ros-args
+from rclpy.executors import Executor
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -265,6 +267,106 @@ def freeze_heap() -> None:
     gc.freeze()
 
 
+class NodeHost:
+    """The nodes of one process: one rclpy context (the global one), one executor, one
+    SIGINT/SIGTERM handler (see the module docstring).
+
+    :func:`run_node` hosts one node in it, :mod:`.fleet` several (ROS composition's idea:
+    one executor, the libraries loaded once). Nodes are shut down in the order they were
+    added.
+    """
+
+    def __init__(self, executor: Executor | None = None) -> None:
+        self.executor = executor or rclpy.get_global_executor()
+        self.nodes: list[Node] = []
+        self.stop: list[str] = []
+        """The signals received (names); the spin ends at the first."""
+
+    def request_stop(self, signum: int, _frame: Any) -> None:
+        """Signal handler: record the request, the spin loop ends at its next return."""
+        self.stop.append(signal.Signals(signum).name)
+
+    def add(self, node: Node) -> Node:
+        """Spin ``node`` from now on; its start-up objects are frozen out of the collector."""
+        freeze_heap()
+        self.executor.add_node(node)
+        self.nodes.append(node)
+        return node
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Spin the nodes added so far until ``predicate()``, ``timeout`` wall seconds or a
+        stop request; whether ``predicate()`` held."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if self.stop or not rclpy.ok() or time.monotonic() > deadline:
+                return predicate()
+            self.executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
+        return True
+
+    def spin(self) -> None:
+        """Spin until a stop request, a context shutdown, or every lifecycle node finalized
+        (by a lifecycle manager; then :data:`FINAL_REPLY_WAIT` longer)."""
+        managed = [node for node in self.nodes if isinstance(node, LifecycleNode)]
+        finalized_at: float | None = None
+        while rclpy.ok() and not self.stop:
+            # Bounded waits: the stop request is seen within SIGNAL_POLL_PERIOD even when
+            # nothing else wakes the executor (e.g. a timer on a stopped /clock).
+            self.executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
+            if (finalized_at is None and managed
+                    and all(lifecycle_state(node) == "finalized" for node in managed)):
+                finalized_at = time.monotonic()
+            # Finalized by a manager: a little longer, so that the reply to its shutdown
+            # request is sent before the node goes away (it was lost now and then).
+            if finalized_at is not None and time.monotonic() - finalized_at > FINAL_REPLY_WAIT:
+                break
+
+    def shut_down(self) -> None:
+        """Every node through its shutdown (:func:`_shut_down`), then destroyed, in the order
+        added; one that raises does not keep the others from shutting down (the error is
+        raised after)."""
+        nodes, self.nodes = self.nodes, []
+        with contextlib.ExitStack() as stack:  # runs every callback, last pushed first
+            for node in reversed(nodes):
+                stack.callback(node.destroy_node)
+                stack.callback(_shut_down, node)
+
+
+def host_nodes(args: list[str], populate: Callable[[NodeHost], object],
+               executor: Callable[[], Executor] | None = None) -> int:
+    """Initialise rclpy with ``args``, let ``populate(host)`` create and :meth:`~NodeHost.add`
+    the nodes, spin them until SIGINT/SIGTERM (or a context shutdown), shut them down
+    cleanly; the exit code (2 on a :class:`ConfigError` or bad ``--ros-args``, one line).
+
+    ``executor``: makes the executor once rclpy is initialised (default: rclpy's global
+    single-threaded one)."""
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as error:
+        print(f"[ERROR] invalid configuration: {str(error).split(', at ')[0]}", file=sys.stderr,
+              flush=True)
+        return 2
+    host = NodeHost(executor() if executor is not None else None)
+    previous = {s: signal.signal(s, host.request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    code = 0
+    try:
+        populate(host)
+        host.spin()
+    except KeyboardInterrupt:
+        pass
+    except (ConfigError, RCLError) as error:
+        print(f"[ERROR] invalid configuration: {str(error).split(', at ')[0]}", file=sys.stderr,
+              flush=True)
+        code = 2
+    finally:
+        try:
+            host.shut_down()
+        finally:
+            rclpy.try_shutdown()
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+    return code
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Create the node, spin until SIGINT/SIGTERM (or a context shutdown), shut down cleanly;
     return the exit code.
@@ -275,51 +377,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     ``finalized``) ends the spin with status 0. A :class:`ConfigError` while constructing ends
     with status 2 and the message on stderr, never a traceback.
     """
-    stop: list[str] = []
-
-    def request_stop(signum: int, _frame: Any) -> None:
-        stop.append(signal.Signals(signum).name)
-
     args = list(args if args is not None else sys.argv)
     try:
         check_params_files(args, getattr(factory, "NAME", ""))
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except (ConfigError, RCLError) as error:
-        print(f"[ERROR] invalid configuration: {str(error).split(', at ')[0]}", file=sys.stderr,
-              flush=True)
-        return 2
-    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    node: Node | None = None
-    code = 0
-    try:
-        node = factory()
-        freeze_heap()
-        # Bounded waits: the stop request is seen within SIGNAL_POLL_PERIOD even when nothing
-        # else wakes the executor (e.g. a timer on a stopped /clock).
-        executor = rclpy.get_global_executor()
-        executor.add_node(node)
-        managed = isinstance(node, LifecycleNode)
-        finalized_at: float | None = None
-        while rclpy.ok() and not stop:
-            executor.spin_once(timeout_sec=SIGNAL_POLL_PERIOD)
-            if finalized_at is None and managed and lifecycle_state(node) == "finalized":
-                finalized_at = time.monotonic()
-            # Finalized by a manager: a little longer, so that the reply to its shutdown
-            # request is sent before the node goes away (it was lost now and then).
-            if finalized_at is not None and time.monotonic() - finalized_at > FINAL_REPLY_WAIT:
-                break
-    except KeyboardInterrupt:
-        pass
     except ConfigError as error:
         print(f"[ERROR] invalid configuration: {error}", file=sys.stderr, flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            try:
-                _shut_down(node)
-            finally:
-                node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    return code
+        return 2
+    return host_nodes(args, lambda host: host.add(factory()))

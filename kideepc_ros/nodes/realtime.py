@@ -25,6 +25,10 @@ def raise_priority(priority: int) -> str:
     """Put every thread of this process under SCHED_FIFO at ``priority`` (1-99; 0: leave
     the policy alone).
 
+    Safe to call once per node of a process that hosts several (:mod:`.fleet`): each call
+    covers the threads that exist by then, and a priority already raised higher by another
+    node is kept (the process runs at the highest any of its nodes asked for).
+
     Returns:
         '' on success (or for 0), else why it could not be done (e.g. no ``CAP_SYS_NICE``
         and no ``rtprio`` limit), for a WARN: the node then runs at normal priority.
@@ -33,6 +37,9 @@ def raise_priority(priority: int) -> str:
         return ""
     if not hasattr(os, "sched_setscheduler"):
         return "SCHED_FIFO is not available on this platform"
+    policy, level = current_policy()
+    if policy == "SCHED_FIFO":  # several nodes in one process (a fleet): never lowered
+        priority = max(priority, level)
     param = os.sched_param(priority)
     try:
         threads = [int(entry.name) for entry in Path("/proc/self/task").iterdir()]

@@ -14,6 +14,7 @@ starts the simulation, ``deactivate`` pauses it (sim clock: ROS time stands stil
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -33,8 +34,10 @@ class UgvSimNode(LifecycleNode):
 
     NAME = "ugv_sim"
 
-    def __init__(self) -> None:
-        super().__init__(self.NAME)
+    def __init__(self, **options: Any) -> None:
+        """``options``: rclpy ``Node`` keyword arguments, e.g. ``cli_args`` (this node's own
+        ``--ros-args``, as :mod:`.fleet` gives each of the nodes it hosts)."""
+        super().__init__(self.NAME, **options)
         self.settings: SimSettings = declare_settings(self, SimSettings, "ugv_sim.yaml")
         keep_use_sim_time(self)
         accept_writable(self, self.settings, self._change_settings)
