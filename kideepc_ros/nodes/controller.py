@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -57,8 +58,10 @@ class ControllerNode(LifecycleNode):
 
     NAME = "controller"
 
-    def __init__(self) -> None:
-        super().__init__(self.NAME)
+    def __init__(self, **options: Any) -> None:
+        """``options``: rclpy ``Node`` keyword arguments, e.g. ``cli_args`` (this node's own
+        ``--ros-args``, as :mod:`.fleet` gives each of the nodes it hosts)."""
+        super().__init__(self.NAME, **options)
         self.settings: ControllerSettings = declare_settings(self, ControllerSettings,
                                                              "controller.yaml")
         s = self.settings
