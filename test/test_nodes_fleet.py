@@ -8,6 +8,8 @@ import sys
 
 import pytest
 
+from kideepc_ros.cli import main
+from kideepc_ros.cli.demo import fleet_names
 from kideepc_ros.core.config import ConfigError
 from kideepc_ros.launch import processes
 from kideepc_ros.nodes import fleet
@@ -45,3 +47,12 @@ def test_bad_command_line_exits_2_with_one_line() -> None:
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
         "[ERROR] invalid configuration: fleet: unknown node 'x' (hosted: controller, ugv_sim)"]
+
+
+def test_fleet_processes_are_named_and_bounded(capsys: pytest.CaptureFixture[str]) -> None:
+    assert fleet_names(16, 1) == ["fleet"]
+    assert fleet_names(16, 2) == ["fleet1", "fleet2"]
+    with pytest.raises(ConfigError, match="more fleet processes than --robots 2"):
+        fleet_names(2, 3)
+    assert main(["demo", "--robots", "4", "--fleets", "2", "--duration", "9"]) == 2
+    assert "--fleets needs --composition fleet" in capsys.readouterr().err

@@ -105,6 +105,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="processes: every node its own process (default); fleet: every "
                         "robot's controller and sim in one process, one executor "
                         "(kideepc_ros.nodes.fleet), the recorder and sim_clock their own")
+    parser.add_argument("--fleets", type=positive_int, default=1, metavar="N",
+                        help="with --composition fleet: N fleet processes, robot i in fleet "
+                        "1 + (i - 1) mod N (e.g. one a core); at most --robots")
     parser.add_argument("--view", action="store_true",
                         help="serve a live Foxglove view of the run beside it (kideepc view; "
                         "robot 1 of --robots)")
@@ -178,16 +181,18 @@ def _commands(args: argparse.Namespace, settings: ControllerSettings,
         commands["view"] = [sys.executable, "-m", "kideepc_ros.cli", "view", "--port",
                             str(args.view_port), *(["--namespace", robots[0]] if robots[0]
                                                    else [])]
-    hosted: list[tuple[str, list[str]]] = []
+    hosted: list[list[tuple[str, list[str]]]] = []  # each robot's nodes, in a fleet
     for namespace in robots:
         nodes = _robot_nodes(args, settings, namespace, record)
         if getattr(args, "composition", "processes") == "fleet":
-            hosted += nodes.values()
+            hosted.append(list(nodes.values()))
         else:
             commands.update({child: processes.node_command(*node)
                              for child, node in nodes.items()})
-    if hosted:  # the sims start once the demo (and the recorder) see the controllers
-        commands["fleet"] = processes.fleet_command(hosted, 1 + int(record))
+    fleets = fleet_names(len(robots), getattr(args, "fleets", 1)) if hosted else []
+    for index, name in enumerate(fleets):  # each starts its sims once observed
+        commands[name] = processes.fleet_command(
+            [node for robot in hosted[index::len(fleets)] for node in robot], 1 + int(record))
     if record:
         recorder = ["-p", f"output:={(out / 'bag').resolve()}"]
         if robots != [""]:  # every robot's topics (the run's own are /odom, ...: one robot's)
@@ -200,6 +205,17 @@ def _commands(args: argparse.Namespace, settings: ControllerSettings,
             "sim_clock", ["-p", f"clocks:={_yaml_list(clocks)}",
                           "-p", f"subscribers:={len(robots) + int(record)}"])
     return commands
+
+
+def fleet_names(robots: int, fleets: int) -> list[str]:
+    """The fleet processes' child names: ``fleet`` for one, ``fleet1`` .. ``fleet<N>``.
+
+    Raises:
+        ConfigError: more fleet processes than robots.
+    """
+    if fleets > robots:
+        raise ConfigError(f"--fleets {fleets}: more fleet processes than --robots {robots}")
+    return ["fleet"] if fleets == 1 else [f"fleet{i}" for i in range(1, fleets + 1)]
 
 
 def _robot_nodes(args: argparse.Namespace, settings: ControllerSettings, namespace: str,
@@ -233,6 +249,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--duration {duration:g} s must be longer than the collection "
                           f"({collection:g} s = data_length x sample_time): nothing would be "
                           "tracked")
+    if getattr(args, "composition", "processes") == "fleet":
+        fleet_names(robots, args.fleets)  # checked before anything is created
+    elif getattr(args, "fleets", 1) > 1:
+        raise ConfigError("--fleets needs --composition fleet")
     out = empty_directory(args.out or Path(time.strftime("runs/demo-%Y%m%d-%H%M%S")))
     (out / "logs").mkdir(parents=True, exist_ok=True)
     commands = _commands(args, settings, out)
@@ -277,6 +297,8 @@ def _add_process_facts(report: dict[str, Any], args: argparse.Namespace,
                        outcome: dict[str, Any]) -> None:
     """How the nodes ran: ``composition`` and ``resources`` (memory, scheduling)."""
     report["composition"] = getattr(args, "composition", "processes")
+    report["fleet_processes"] = (getattr(args, "fleets", 1)
+                                 if report["composition"] == "fleet" else 0)
     report["resources"] = outcome.get("resources")
     if report["resources"]:
         report["scheduling"] = report["resources"]["scheduling"]
@@ -285,8 +307,9 @@ def _add_process_facts(report: dict[str, Any], args: argparse.Namespace,
 def _process_facts_text(report: dict[str, Any]) -> str:
     """The report's line on the processes (after the table)."""
     facts = report.get("resources")
-    where = ("one fleet process" if report["composition"] == "fleet"
-             else "one process per node")
+    count = report.get("fleet_processes", 0)
+    where = ("one process per node" if report["composition"] == "processes" else
+             "one fleet process" if count == 1 else f"{count} fleet processes")
     return f"\n{where}: {resources.text(facts)}" if facts else f"\n{where}"
 
 
@@ -297,10 +320,11 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
 
     ``robots``: the robots' namespaces (default: one robot, no namespace)."""
     robots = robots or [""]
-    fleet = "fleet" in commands
+    fleets = [name for name in commands if name.startswith("fleet")]
+    fleet = bool(fleets)
     controllers = [_child(ns, "controller") for ns in robots]
     sims = [_child(ns, "ugv_sim") for ns in robots]
-    robot_nodes = ["fleet"] if fleet else [*controllers, *sims]
+    robot_nodes = fleets or [*controllers, *sims]
     env = processes.isolated_env(domain_id)
     children: dict[str, subprocess.Popen] = {}
     follower = TickFollower(domain_id, stop)
@@ -321,7 +345,8 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
         if fleet:  # it starts its sims once this process and the recorder see its controllers
             if "sim_clock" in commands:
                 launch("sim_clock")
-            launch("fleet")
+            for name in fleets:
+                launch(name)
         for name in controllers if not fleet else []:
             launch(name)
         # The controllers' endpoints appear once their solvers are built; this process and
@@ -354,10 +379,10 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
         if stop:
             outcome["interrupted"] = True
             outcome["error"] = f"interrupted ({stop.signal})"
-        for name in (*controllers, "fleet", "recorder", *sims, "sim_clock", "view"):
+        for name in (*controllers, *fleets, "recorder", *sims, "sim_clock", "view"):
             if name in children:
                 outcome["exit_codes"][name] = processes.stop(
-                    children[name], 10.0 + FLEET_STOP_TIMEOUT * len(robots) if name == "fleet"
+                    children[name], 10.0 + FLEET_STOP_TIMEOUT * len(robots) if name in fleets
                     else 10.0)
         follower.close()
         processes.clean_shared_memory()
