@@ -29,7 +29,7 @@ def _run(supervisor, plant, ticks, start=0, odom=None):
         sample = OdomSample(now, plant.measure(), now) if odom is None else odom(k, now)
         if sample is not None:
             supervisor.add_odometry(sample)
-        output = supervisor.finish(supervisor.tick(now))
+        output = supervisor.step(now)
         outputs.append(output)
         plant.step(output.command)
     return outputs
@@ -48,7 +48,7 @@ def tracking():
 
 def test_no_odometry_yet_is_a_stop_with_a_warning():
     supervisor = _supervisor()
-    output = supervisor.finish(supervisor.tick(0.0))
+    output = supervisor.step(0.0)
     assert output.record.phase == Phase.STOPPED
     assert output.level == Health.WARN and "no odometry yet" in output.message
     np.testing.assert_array_equal(output.command, [0.0, 0.0])
@@ -104,8 +104,8 @@ def test_wall_clock_repeated_odometry_is_a_mismatch_and_is_carried_forward():
     supervisor = _supervisor(clock_mode="wall")
     state = np.array([1.0, 2.0, 0.0, 0.5, 0.0])
     supervisor.add_odometry(OdomSample(0.0, state, 0.0))
-    first = supervisor.finish(supervisor.tick(0.01))
-    second = supervisor.finish(supervisor.tick(0.06))  # no newer odometry
+    first = supervisor.step(0.01)
+    second = supervisor.step(0.06)  # no newer odometry
     assert first.level == Health.OK and supervisor.stamp_mismatches == 1
     assert second.level == Health.WARN and "newer than the previous tick's" in second.message
     # The state used is the odometry carried forward to each tick's time.
@@ -128,7 +128,7 @@ def test_late_work_is_a_deadline_miss(tracking):
     supervisor, plant, ticks = tracking
     now, before = ticks * TS, supervisor.deadline_misses  # a busy machine may have had some
     supervisor.add_odometry(OdomSample(now, plant.measure(), now))
-    output = supervisor.finish(supervisor.tick(now), work_time=2 * TS)
+    output = supervisor.step(now, work_time=2 * TS)
     assert supervisor.deadline_misses == output.record.deadline_misses == before + 1
     assert output.level == Health.WARN and "tick work 100.0 ms > period 50 ms" in output.message
 
@@ -272,9 +272,8 @@ def _wall_ticks(supervisor, ticks, late=None, odometry_gap=None, work=0.002):
             if scheduled - 0.05 < t <= scheduled + delay and not (
                     odometry_gap and odometry_gap[0] <= t <= odometry_gap[1]):
                 supervisor.add_odometry(OdomSample(t, truth(t), t))
-        output = supervisor.tick(scheduled + delay, jitter=delay)
-        supervisor.commanded(scheduled + delay + work)
-        supervisor.finish(output)
+        output = supervisor.step(scheduled + delay, jitter=delay,
+                                 publish=lambda _, at=scheduled + delay + work: at)
         commands.append(output.command)
     return np.array(commands), truth
 
@@ -325,3 +324,13 @@ def test_wall_clock_a_tick_without_odometry_around_it_stays_out_of_the_data_wind
     _wall_ticks(supervisor, 12, odometry_gap=(0.13, 0.31))  # 0.12 ... 0.32: 200 ms apart
     assert supervisor.off_grid == 4  # the ticks at 0.15 ... 0.3 s: no bracket in 150 ms
     assert supervisor.core.data.count == 12 - 1 - 4
+
+
+def test_step_publishes_once_between_deciding_and_closing():
+    supervisor = _supervisor()
+    seen = []
+    output = supervisor.step(0.0, publish=lambda out: seen.append((out.command.copy(),
+                                                                   out.message)))
+    assert len(seen) == 1 and seen[0][1] == ""  # published before the tick was closed
+    np.testing.assert_array_equal(seen[0][0], output.command)
+    assert "no odometry yet" in output.message

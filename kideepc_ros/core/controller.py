@@ -123,7 +123,7 @@ class RecedingHorizonController:
         self._pending: tuple[np.ndarray, np.ndarray, bool] | None = None
         self._filled: list[tuple[np.ndarray, np.ndarray]] = []
         """Pairs at grid times after the pending one that no tick ran at (see
-        :meth:`fill_skipped`), recorded with it."""
+        :meth:`revise_previous`), recorded with it."""
         self._joins = False  # the next pair pushed into the data window joins its predecessor
         self._rebased = False
         self._resync_needed = 0
@@ -162,37 +162,33 @@ class RecedingHorizonController:
         self._rebased = True
         return self._anchor or self.phase == COLLECTING
 
-    def advance_reference(self, steps: int) -> None:
-        """Ticks were skipped (a stalled timer): the reference moves on by ``steps`` sample
-        times as the robot did, so that it keeps pace with the clock."""
-        if self.phase != COLLECTING and steps > 0:
-            self._reference_start -= steps
-
-    def fill_skipped(self, pairs: list[tuple[np.ndarray, np.ndarray]]) -> None:
-        """Pairs ``(u, x)`` ((2,), (5,)) for the grid times after the pending pair at which no
-        tick ran (a stalled timer skipped them): recorded after it, as if the ticks had run,
-        so the data window and the initial window stay on the grid. They enter the data
-        window only when the pending pair does. :meth:`advance_reference` still moves the
-        reference on."""
-        for u, x in pairs:
-            before = self._filled[-1][1] if self._filled else self._pending[1]
-            self._filled.append((np.asarray(u, dtype=float), _heading_near(x, before)))
-
-    def revise_pending(self, state: np.ndarray | None, trusted: bool,
-                       applied: np.ndarray | None = None) -> None:
-        """Replace the last step's pair, before the next step records it.
+    def revise_previous(self, state: np.ndarray | None, trusted: bool,
+                        applied: np.ndarray | None = None, skipped: int = 0,
+                        filled: list[tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+        """Wall clock, before the next :meth:`step`: the last step's pair as measured, and
+        the ticks the timer skipped after it.
 
         The supervisor knows the pair better once the odometry after it has arrived: the
         state at the last tick (interpolation instead of extrapolation), ``state`` (5,), and
         the input the plant actually had over the period (the command acts from when it was
         published), ``applied`` (2,); None keeps what the step had. ``trusted`` decides
         whether the pair enters the data window (3c).
+
+        ``skipped`` grid times after it had no tick (a stalled timer): the reference moves
+        on by as many sample times, as the robot did, so that it keeps pace with the clock.
+        ``filled``, pairs ``(u, x)`` ((2,), (5,)) for those times, are recorded after the
+        pending pair as if the ticks had run, so the data window and the initial window stay
+        on the grid; they enter the data window only when the pending pair does.
         """
-        if self._pending is None:
-            return
-        u, old, _ = self._pending
-        self._pending = (u if applied is None else np.asarray(applied, dtype=float),
-                         old if state is None else _heading_near(state, old), trusted)
+        if self._pending is not None:
+            u, old, _ = self._pending
+            self._pending = (u if applied is None else np.asarray(applied, dtype=float),
+                             old if state is None else _heading_near(state, old), trusted)
+        if self.phase != COLLECTING and skipped > 0:
+            self._reference_start -= skipped
+        for u, x in filled or ():
+            before = self._filled[-1][1] if self._filled else self._pending[1]
+            self._filled.append((np.asarray(u, dtype=float), _heading_near(x, before)))
 
     def mark_gap(self) -> None:
         """Measurements were missing or invalid: forget the pending pair and rebuild the

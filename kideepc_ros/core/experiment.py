@@ -69,7 +69,7 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
     while tracked < steps:
         now = len(records) * settings.sample_time
         supervisor.add_odometry(OdomSample(now, plant.measure(), now))
-        output = supervisor.finish(supervisor.tick(now))
+        output = supervisor.step(now)
         records.append(output.record)
         truth.append(plant.state.copy())
         if output.record.phase == Phase.COLLECTING:

@@ -2,9 +2,10 @@
 
 :class:`Supervisor` is what the ``controller`` node and the offline loop both run. The node
 hands it each odometry sample as it arrives (:meth:`Supervisor.add_odometry`) and calls
-:meth:`Supervisor.tick` at each tick of its clock; it gets back the command to publish, the
-tick's :class:`~kideepc_ros.core.trace.TickRecord` and a health level with its message. No
-ROS here: every safety rule below is a plain function of times and numbers, tested without
+:meth:`Supervisor.step` at each tick of its clock, with a callback that publishes the command
+(and says when); it gets back the command, the tick's
+:class:`~kideepc_ros.core.trace.TickRecord` and a health level with its message. No ROS
+here: every safety rule below is a plain function of times and numbers, tested without
 starting a node.
 
 Safety rules (each tick):
@@ -21,10 +22,10 @@ Safety rules (each tick):
   at the scheduled time (for control: interpolated, or the newest sample carried forward;
   for the data window, once the odometry after it has arrived:
   :func:`~kideepc_ros.core.odometry.fitted`), ``u_k`` the mean command the robot had over
-  the period, from the publication times (:meth:`Supervisor.commanded`). Ticks the timer
-  skipped are filled in alike. A tick with no odometry newer than the previous tick's counts
-  a stamp mismatch (WARN). A pair whose time
-  no two odometry samples at most ``odom_gap_tolerance`` apart bracket is used for control
+  the period, from the publication times (what :meth:`Supervisor.step`'s ``publish``
+  returns). Ticks the timer skipped are filled in alike. A tick with no odometry newer than
+  the previous tick's counts a stamp mismatch (WARN). A pair whose time no two odometry
+  samples at most ``odom_gap_tolerance`` apart bracket is used for control
   but kept out of the data window (counted as ``off_grid``): the window records a break, and
   no Hankel column spans it.
 - A failed solve: WARN (shifted previous plan), ERROR once the zero command takes over.
@@ -35,6 +36,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -71,10 +73,11 @@ class TickOutput:
 
     Attributes:
         command: ``[u_v, u_omega]`` to publish, finite and within the input bounds.
-        record: the tick's record (counters included once :meth:`Supervisor.finish` ran).
+        record: the tick's record (counters included once the tick is closed).
         result: the controller's step result (plans for the paths), None when stopped.
         notes: (level, text) of everything that deserves a diagnostic.
-        level, message: the diagnostic, set by :meth:`Supervisor.finish`.
+        level, message: the diagnostic, set when the tick is closed.
+        started: ``time.perf_counter()`` when the tick started (for its work time).
     """
 
     command: np.ndarray
@@ -212,8 +215,37 @@ class Supervisor:
         self._used_stamp = None
 
     # --------------------------------------------------------------------------- tick
+    def step(self, now: float, jitter: float = 0.0,
+             publish: Callable[[TickOutput], float | None] | None = None,
+             work_time: float | None = None) -> TickOutput:
+        """The one call a tick: decide the command, have it published, close the tick.
+
+        Runs :meth:`tick`, then ``publish(output)``, then :meth:`finish`; a host calls these
+        three itself only where it cannot hand over a callback, and then in this order, once
+        each per tick.
+
+        Args:
+            now: the tick's time (s, the clock of the stamps).
+            jitter: how late the tick started against its schedule (s).
+            publish: sends ``output.command`` (and whatever else the host sends each tick,
+                e.g. the plans) and returns when the command went out (s, the tick clock;
+                taken right after sending it): the wall clock's data pairs take the input
+                the plant had over each period from these times. None from it (or no
+                callback): at the tick's scheduled time, ``now - jitter`` (what a
+                lock-stepped clock uses).
+            work_time: the tick's work (s) for the deadline check; default the time from
+                the start of :meth:`tick` to :meth:`finish`, the callback included.
+        """
+        output = self.tick(now, jitter)
+        if publish is not None:
+            at = publish(output)
+            if at is not None:
+                self.commanded(at)
+        return self.finish(output, work_time)
+
     def tick(self, now: float, jitter: float = 0.0) -> TickOutput:
-        """One control step at time ``now`` (s, the clock of the stamps).
+        """The first part of :meth:`step`: one control step at time ``now`` (s, the clock of
+        the stamps); the command is in the output, the tick is closed by :meth:`finish`.
 
         Args:
             now: the tick's time (s).
@@ -276,16 +308,18 @@ class Supervisor:
         return output
 
     def commanded(self, at: float) -> None:
-        """The command of the last :meth:`tick` was published at ``at`` (s, the tick clock;
-        without this call: at the tick's scheduled time). The wall clock's data pairs take
+        """Part of :meth:`step`, between :meth:`tick` and :meth:`finish`: the command of the
+        last :meth:`tick` was published at ``at`` (s, the tick clock; without this call: at
+        the tick's scheduled time). The wall clock's data pairs take
         the input the plant had over each sample period from these times (see
         :meth:`_record_previous_tick`)."""
         if self._commands:
             self._commands[-1] = (at, self._commands[-1][1])
 
     def finish(self, output: TickOutput, work_time: float | None = None) -> TickOutput:
-        """Close the tick: work time (s, default: since :meth:`tick` started), deadline check,
-        counters and the diagnostic level and message."""
+        """The last part of :meth:`step`: close the tick: work time (s, default: since
+        :meth:`tick` started), deadline check, counters and the diagnostic level and
+        message."""
         record, settings = output.record, self.settings
         work = time.perf_counter() - output.started if work_time is None else work_time
         late = work > settings.sample_time
@@ -331,17 +365,15 @@ class Supervisor:
         skipped = len(grid) - 1
         trusted = all(state is not None for state in states)
         self.off_grid += not trusted
-        self.core.revise_pending(states[0], trusted,
-                                 applied_input(self._commands, grid[0], grid[0] + period))
-        if skipped:
-            # The timer skipped these ticks (the previous one ran past them): their pairs are
-            # filled in from the odometry and the command held meanwhile.
-            self.skipped_ticks += skipped
-            self.core.advance_reference(skipped)
-            if trusted:
-                self.core.fill_skipped([(applied_input(self._commands, when, when + period), state)
-                                        for when, state in zip(grid[1:], states[1:],
-                                                               strict=True)])
+        self.skipped_ticks += skipped
+        # The timer skipped the ticks after the previous one (it ran past them): their pairs
+        # are filled in from the odometry and the command held meanwhile.
+        filled = ([(applied_input(self._commands, when, when + period), state)
+                   for when, state in zip(grid[1:], states[1:], strict=True)]
+                  if skipped and trusted else None)
+        self.core.revise_previous(states[0], trusted,
+                                  applied_input(self._commands, grid[0], grid[0] + period),
+                                  skipped, filled)
 
     def _assess(self, result: StepResult) -> list[tuple[Health, str]]:
         if result.phase == Phase.RESYNC:

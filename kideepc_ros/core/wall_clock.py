@@ -189,10 +189,9 @@ def run_wall_clock(settings: ControllerSettings, plant_settings: SimSettings, st
             command.set(payload, when)
         elif kind == "tick":
             due = payload
-            output = supervisor.tick(when, when - due)
             published = published_at[due]
-            supervisor.commanded(published)
-            supervisor.finish(output, published - when)
+            output = supervisor.step(when, when - due, lambda _, at=published: at,
+                                     published - when)
             records.append(output.record)
             truth.append(truth_at.pop(due))
             if output.record.phase == Phase.COLLECTING:

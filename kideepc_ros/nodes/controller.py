@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from typing import Any
 
 import numpy as np
@@ -41,7 +40,7 @@ from rclpy.serialization import deserialize_message
 from ..core.config import ControllerSettings
 from ..core.controller import StepResult
 from ..core.odometry import OdomSample
-from ..core.supervisor import Supervisor
+from ..core.supervisor import Supervisor, TickOutput
 from ..core.trace import status_name
 from . import messages, realtime
 from .common import autostart, declare_settings, freeze_heap, keep_use_sim_time, run_node
@@ -217,16 +216,19 @@ class ControllerNode(LifecycleNode):
     # ---------------------------------------------------------------------------- tick
     def _tick(self, tick_ns: int, jitter_ns: int) -> None:
         """One control step at ROS time ``tick_ns``: supervisor -> publish."""
-        start = time.perf_counter()
-        output = self.supervisor.tick(tick_ns * 1e-9, jitter_ns * 1e-9)
-        self.cmd_pub.publish(self._command(output.command, tick_ns))
-        if not self.lockstep:
-            self.supervisor.commanded(self.get_clock().now().nanoseconds * 1e-9)
-        if output.result is not None:
-            self._publish_paths(tick_ns, output.result)
-        self.supervisor.finish(output, time.perf_counter() - start)
+        output = self.supervisor.step(tick_ns * 1e-9, jitter_ns * 1e-9,
+                                      lambda out: self._publish(out, tick_ns))
         self._diagnostics.publish(tick_ns, output.level, self._status_name, output.message,
                                   "kideepc_ros", output.record.to_values())
+
+    def _publish(self, output: TickOutput, tick_ns: int) -> float | None:
+        """The tick's command, then its plans; when the command went out (s, ROS time; None
+        in lock-step, where it goes out at the tick's time)."""
+        self.cmd_pub.publish(self._command(output.command, tick_ns))
+        sent = None if self.lockstep else self.get_clock().now().nanoseconds * 1e-9
+        if output.result is not None:
+            self._publish_paths(tick_ns, output.result)
+        return sent
 
     def _publish_paths(self, tick_ns: int, result: StepResult) -> None:
         if result.predicted_poses is not None and self.predicted_pub.get_subscription_count():
