@@ -349,36 +349,51 @@ def by_method(table: list[dict[str, Any]], methods: list[str]) -> str:
 
 
 def plot(path: Path, table: list[dict[str, Any]]) -> Path:
-    """Mean error (log) per cell (plant, loop period, noise level), one series per method;
-    the worst seed dotted."""
+    """One panel per plant: mean error (log) per loop period and noise level, one series per
+    method (the true-model NMPC dashed, as the bound); the worst seed dotted."""
     from matplotlib.figure import Figure
 
-    def cell(t: dict[str, Any]) -> tuple:
-        return t["plant"], t["period"], t["pose_std"], t["twist_std"]
-
-    cells = list(dict.fromkeys(cell(t) for t in table))
-    figure = Figure(figsize=(max(7.0, 0.9 * len(cells) + 3.0), 4.8), layout="constrained")
-    ax = figure.subplots()
-    x = np.arange(len(cells))
-    for method in dict.fromkeys(t["method"] for t in table):
-        rows = {cell(t): t for t in table if t["method"] == method}
-        mean = np.array([rows[c]["mean_error_m"] if c in rows else np.nan for c in cells])
-        worst = np.array([rows[c]["worst_seed_error_m"] if c in rows else np.nan
-                          for c in cells])
-        style = {"nmpc/true": dict(color="0.3", linestyle="--", marker="s",
-                                   label="nmpc/true: the bound")}.get(
-            method, dict(marker="o", label=method))
-        line, = ax.plot(x, np.maximum(mean, 1e-4), **style)
-        ax.plot(x, np.maximum(worst, 1e-4), linestyle=":", color=line.get_color(),
-                linewidth=1.0)
-    ax.set_yscale("log")
-    ax.set_xticks(x, [f"{p}\n{period:g} s\nnoise {pose:g}/{twist:g}"
-                      for p, period, pose, twist in cells], fontsize="small")
-    ax.set(ylabel="mean Euclidean error [m]",
-           title="Tracking error per plant, loop period and odometry noise "
-                 "(dotted: worst seed)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize="small")
+    plants = list(dict.fromkeys(t["plant"] for t in table))
+    methods = list(dict.fromkeys(t["method"] for t in table))
+    columns = min(4, len(plants))
+    rows = -(-len(plants) // columns)
+    figure = Figure(figsize=(3.6 * columns + 1.0, 3.2 * rows + 0.8), layout="constrained")
+    axes = figure.subplots(rows, columns, squeeze=False, sharey=True).ravel()
+    colours = {m: f"C{i}" for i, m in enumerate(m for m in methods if m != "nmpc/true")}
+    for ax, plant in zip(axes, plants, strict=False):
+        entries = [t for t in table if t["plant"] == plant]
+        cells = list(dict.fromkeys((t["period"], t["pose_std"], t["twist_std"])
+                                   for t in entries))
+        x = np.arange(len(cells))
+        for method in methods:
+            rows_of = {(t["period"], t["pose_std"], t["twist_std"]): t
+                       for t in entries if t["method"] == method}
+            if not rows_of:
+                continue
+            mean = np.array([rows_of[c]["mean_error_m"] if c in rows_of else np.nan
+                             for c in cells])
+            worst = np.array([rows_of[c]["worst_seed_error_m"] if c in rows_of else np.nan
+                              for c in cells])
+            style = (dict(color="0.2", linestyle="--", marker="s", label="nmpc/true (bound)")
+                     if method == "nmpc/true" else
+                     dict(color=colours[method], marker="o", label=method))
+            ax.plot(x, np.maximum(mean, 1e-4), **style)
+            ax.plot(x, np.maximum(worst, 1e-4), linestyle=":", color=style["color"],
+                    linewidth=1.0)
+        ax.set_xticks(x, [f"{period:g} s\n{pose:g}/{twist:g}" for period, pose, twist in cells],
+                      fontsize="small")
+        ax.set_title(plant)
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in axes[len(plants):]:
+        ax.set_visible(False)
+    for ax in axes[::columns]:
+        ax.set_ylabel("mean Euclidean error [m]")
+    handles, labels = axes[0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="outside lower center", ncols=len(labels),
+                  fontsize="small")
+    figure.suptitle("Tracking error per plant; x: loop period and odometry noise "
+                    "(pose/twist std); dotted: worst seed")
     path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120)
+    figure.savefig(path, dpi=110)
     return path
