@@ -1,18 +1,34 @@
-"""Test tiers and what only the configuration tests share.
+"""Test tiers, decided here from what a test uses, and the fixtures the modules share.
 
 The markers (``ros``, ``slow``, ``install``) are registered in ``setup.cfg`` with
-``--strict-markers``; every module sets ``pytestmark``. The fast tier::
+``--strict-markers``. :func:`pytest_collection_modifyitems` marks a test
+
+- ``ros`` if it uses a ROS fixture (:data:`ROS_FIXTURES`, directly or through another
+  fixture) or its module starts nodes through the helpers of ``ros_fixtures.py``;
+- ``install`` if its module is ``test_install_*.py`` (colcon and pip installs).
+
+``slow`` and the ``ros`` of a module that starts nodes some other way (through the ``kideepc``
+command line) are marked in the module. The rest is the fast tier::
 
     python -m pytest -q -m "not ros and not install and not slow" test
-
-The ROS fixtures stay in ``ros_fixtures.py`` (imported by the modules that start nodes).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
+
+if TYPE_CHECKING:
+    from ros_fixtures import RosSession
+
+ROS_FIXTURES = frozenset({"ros"})
+"""Fixtures that start a ROS session (a leased domain, a probe node, child nodes)."""
+
+HELPERS = "ros_fixtures"
+"""The module of the ROS helpers: a test module that imports from it starts nodes."""
 
 
 @pytest.fixture
@@ -21,11 +37,25 @@ def source_config() -> Path:
     return Path(__file__).resolve().parents[1] / "config"
 
 
+@pytest.fixture
+def ros(tmp_path: Path) -> Iterator[RosSession]:
+    """A ROS session for one test (see ``ros_fixtures.ros_session``)."""
+    from ros_fixtures import ros_session  # rclpy is loaded for the ROS tier only
+
+    with ros_session(tmp_path) as session:
+        yield session
+
+
+def _starts_nodes(module: object) -> bool:
+    return any(getattr(value, "__module__", None) == HELPERS for value in vars(module).values())
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Every test module states its tier (``pytestmark``), so none lands in the fast tier by
-    omission."""
-    missing = sorted({item.module.__name__ for item in items
-                      if item.module is not None and not hasattr(item.module, "pytestmark")})
-    if missing:
-        raise pytest.UsageError(f"test module(s) without a pytestmark tier line: "
-                                f"{', '.join(missing)} (see test/conftest.py)")
+    """Mark each test ``ros`` and ``install`` from what it uses (see the module docstring)."""
+    for item in items:
+        module = getattr(item, "module", None)
+        if ROS_FIXTURES & set(getattr(item, "fixturenames", ())) or (
+                module is not None and _starts_nodes(module)):
+            item.add_marker(pytest.mark.ros)
+        if item.path.name.startswith("test_install_"):
+            item.add_marker(pytest.mark.install)

@@ -1,4 +1,7 @@
-"""Fixtures for the node tests: an isolated ROS domain per test, child nodes, a probe node.
+"""Helpers for the node tests: an isolated ROS domain per test, child nodes, a probe node.
+
+The ``ros`` fixture (one session a test) is in ``conftest.py``; a test module that imports
+from here starts nodes, and ``conftest.py`` puts its tests in the ``ros`` tier.
 
 No launch_testing: nodes run as subprocesses (``python -m kideepc_ros.nodes.<name>``) in
 their own process groups, in a domain leased for the test (:mod:`kideepc_ros.launch.domain`) with
@@ -173,13 +176,6 @@ def ros_session(log_dir: Path) -> Iterator[RosSession]:
             else:
                 os.environ[key] = value
         lease.release()
-
-
-@pytest.fixture
-def ros(tmp_path: Path) -> Iterator[RosSession]:
-    """A ROS session for one test."""
-    with ros_session(tmp_path) as session:
-        yield session
 
 
 def run_node_briefly(name: str, *params: str, timeout: float = 60.0) -> subprocess.CompletedProcess:

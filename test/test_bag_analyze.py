@@ -15,8 +15,6 @@ from bag_helpers import expected_metrics, synthetic_records, write_run_bag
 from kideepc_ros.cli import main
 from kideepc_ros.core.metrics import timing_ms
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 PNG = b"\x89PNG\r\n\x1a\n"
 
 

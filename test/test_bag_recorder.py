@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
 from mcap.reader import make_reader
@@ -24,7 +23,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
+from ros_fixtures import RosSession, run_node_briefly
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Int32, String
 
@@ -35,8 +34,6 @@ from kideepc_ros.core.params import config_dir
 from kideepc_ros.core.trace import STATUS_NAME, TickRecord
 from kideepc_ros.launch import processes
 from kideepc_ros.nodes.common import declare_settings
-
-pytestmark = [pytest.mark.ros]
 
 COUNT = 40
 FLUSH_PERIOD = 1.0
@@ -65,7 +62,7 @@ def _messages(i: int) -> dict[str, Any]:
             "/counter": Int32(data=i)}
 
 
-def test_recorded_bag_matches_what_was_sent(ros: RosSession, tmp_path: Path) -> None:  # noqa: F811
+def test_recorded_bag_matches_what_was_sent(ros: RosSession, tmp_path: Path) -> None:
     bag = tmp_path / "run" / "bag"
     recorder = ros.start("recorder", f"output:={bag}",
                          "topics:=['/chatter:std_msgs/msg/String', '/counter']")
@@ -120,7 +117,7 @@ def test_recorded_bag_matches_what_was_sent(ros: RosSession, tmp_path: Path) -> 
         assert message.log_time - message.publish_time < 30 * 10**9
 
 
-def test_sigkill_loses_at_most_one_flush_period(ros: RosSession, tmp_path: Path) -> None:  # noqa: F811
+def test_sigkill_loses_at_most_one_flush_period(ros: RosSession, tmp_path: Path) -> None:
     bag = tmp_path / "killed"
     recorder = ros.start("recorder", f"output:={bag}", f"flush_period:={FLUSH_PERIOD}")
     publisher = ros.node.create_publisher(Odometry, "/odom", QoSProfile(depth=100))
@@ -166,7 +163,7 @@ WITH_FILE_LIMIT = ("import os, resource, sys\n"
 """Runs a command with ``ulimit -f`` in bytes (Python ignores SIGXFSZ: writes get EFBIG)."""
 
 
-def test_full_disk_stops_with_one_line_and_a_recoverable_bag(ros: RosSession,  # noqa: F811
+def test_full_disk_stops_with_one_line_and_a_recoverable_bag(ros: RosSession,
                                                              tmp_path: Path) -> None:
     bag = tmp_path / "full"
     command = [sys.executable, "-c", WITH_FILE_LIMIT, str(FILE_LIMIT), *processes.node_command(
@@ -208,7 +205,7 @@ def test_existing_output_is_refused(tmp_path: Path) -> None:
     assert [p.name for p in existing.iterdir()] == ["keep.txt"]
 
 
-def test_parameters_come_from_the_specs_with_typed_ranges(ros: RosSession) -> None:  # noqa: F811
+def test_parameters_come_from_the_specs_with_typed_ranges(ros: RosSession) -> None:
     """The packaged recorder.yaml is a params file rcl reads; ranges are typed, read-only."""
     node = Node("recorder", context=ros.context, cli_args=[
         "--ros-args", "--params-file", str(config_dir() / "recorder.yaml"),

@@ -16,8 +16,6 @@ from bag_helpers import synthetic_records, write_run_bag
 from kideepc_ros.bag import BagError, bag_topics, check_bag, read_messages
 from kideepc_ros.cli import main
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 recover_module = importlib.import_module("kideepc_ros.bag.recover")  # not the function
 
 

@@ -15,14 +15,12 @@ from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import ParameterType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
+from ros_fixtures import RosSession, run_node_briefly
 from rosgraph_msgs.msg import Clock
 
 from kideepc_ros.core.config import ConfigError, ReplaySettings
 from kideepc_ros.core.trace import STATUS_NAME, TickRecord
 from kideepc_ros.nodes.common import declare_settings
-
-pytestmark = [pytest.mark.ros]
 
 
 def _diagnostics(session: RosSession, topic: str) -> list[TickRecord]:
@@ -39,7 +37,7 @@ def _diagnostics(session: RosSession, topic: str) -> list[TickRecord]:
 
 
 def test_replay_publishes_under_replay_and_never_on_the_live_topics(
-        ros: RosSession, tmp_path: Path) -> None:  # noqa: F811
+        ros: RosSession, tmp_path: Path) -> None:
     records = synthetic_records(collect=5, track=40)  # 45 ticks at 20 Hz: 2.2 s of bag
     bag = tmp_path / "bag"
     counts = write_run_bag(bag, records)
@@ -71,7 +69,7 @@ def test_replay_publishes_under_replay_and_never_on_the_live_topics(
     assert {name: len(got) for name, got in live.items()} == dict.fromkeys(live, 0)
 
 
-def test_replay_on_the_original_names_only_when_asked(ros: RosSession,  # noqa: F811
+def test_replay_on_the_original_names_only_when_asked(ros: RosSession,
                                                       tmp_path: Path) -> None:
     records = synthetic_records(collect=5, track=10)
     bag = tmp_path / "bag"
@@ -101,7 +99,7 @@ def test_replay_refuses_a_truncated_bag(tmp_path: Path) -> None:
     assert "Traceback" not in run.stderr
 
 
-def test_parameters_come_from_the_specs_with_typed_ranges(ros: RosSession) -> None:  # noqa: F811
+def test_parameters_come_from_the_specs_with_typed_ranges(ros: RosSession) -> None:
     node = Node("replay", context=ros.context, cli_args=[
         "--ros-args", "-p", "bag:=b", "-p", "publish_clock:=true"])
     try:

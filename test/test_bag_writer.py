@@ -28,8 +28,6 @@ from kideepc_ros.bag import (
     topic_from_type,
 )
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 ODOM, TWIST = "nav_msgs/msg/Odometry", "geometry_msgs/msg/Twist"
 
 

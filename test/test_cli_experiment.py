@@ -8,8 +8,6 @@ import pytest
 
 from kideepc_ros.cli import main
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 METRIC_KEYS = {"method", "steps", "mean_error_m", "rms_error_m", "max_error_m",
                "solver_failures", "mean_abs_du", "solve_ms"}
 

@@ -8,8 +8,6 @@ import pytest
 from kideepc_ros.cli import main
 from kideepc_ros.cli.sweep import CellStore
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 ARGS = ["sweep", "--methods", "kideepc,nmpc", "--noise", "0:0,0.01:0.01", "--seeds", "2",
         "--steps", "40", "--no-progress"]
 

@@ -26,8 +26,6 @@ from kideepc_ros.core.params import (
 )
 from kideepc_ros.core.render_params import params_file_text, render_params_yaml, yaml_value
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 
 @pytest.mark.parametrize("node", sorted(NODE_SETTINGS))
 def test_committed_yaml_is_the_rendering_of_the_specs(node, source_config):

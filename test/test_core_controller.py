@@ -10,8 +10,6 @@ from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.plants import make_plant
 from kideepc_ros.core.solvers import SolveResult
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 
 @pytest.fixture(scope="module")
 def kideepc_run():

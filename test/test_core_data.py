@@ -6,8 +6,6 @@ import pytest
 from kideepc_ros.core.data import ColumnWindow, SlidingWindow, hankel, pe_rank
 from kideepc_ros.core.excitation import excitation_report, multisine
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 
 def test_hankel_layout_matches_the_paper():
     signal = np.arange(12.0).reshape(6, 2)  # u_k = (2k, 2k + 1)

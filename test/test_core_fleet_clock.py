@@ -8,8 +8,6 @@ from kideepc_ros.bag.robots import bag_namespaces, recorder_topics
 from kideepc_ros.core.config import ConfigError
 from kideepc_ros.core.fleet_clock import EarliestClock
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 
 def test_the_clock_moves_once_every_sim_has_reached_a_step() -> None:
     clock = EarliestClock(["/robot1/clock", "/robot2/clock"])

@@ -5,8 +5,6 @@ import numpy as np
 from kideepc_ros.core.data import SlidingWindow
 from kideepc_ros.core.hankel_basis import HankelBasis
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 T_INI, DEPTH, M = 2, 6, 2  # initial window, block rows L, inputs (and velocity channels)
 U_ROWS = np.arange(M * DEPTH)
 X_INI = M * DEPTH + np.arange(M * (T_INI + 1))

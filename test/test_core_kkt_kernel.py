@@ -5,8 +5,6 @@ import pytest
 
 from kideepc_ros.core import kkt_kernel
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 
 def _convex_problem(rank=12, pinned=3, rows=8, seed=0):
     rng = np.random.default_rng(seed)

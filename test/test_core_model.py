@@ -13,8 +13,6 @@ from kideepc_ros.core.model import (
 )
 from kideepc_ros.core.plants import make_plant
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 
 def test_kinematics_moves_along_heading():
     pose = f_kin(np.array([1.0, 2.0, np.pi / 2]), np.array([0.5, 0.2]), 0.1)

@@ -10,8 +10,6 @@ from kideepc_ros.core.metrics import summarize
 from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.plants import DrivePlant, LagPlant, make_plant
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 ANALYTIC = ("lag", "delay", "second_order", "deadband_drag", "slip", "payload")
 
 

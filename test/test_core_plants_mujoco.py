@@ -15,8 +15,6 @@ import pytest
 from kideepc_ros.core.config import SimSettings
 from kideepc_ros.core.plants.mujoco_robot import ROBOTS, MujocoPlant
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 TS = SimSettings().sample_time
 
 

@@ -9,8 +9,6 @@ from kideepc_ros.core.dimensions import kinematics_rule
 from kideepc_ros.core.params import load_controller_settings
 from kideepc_ros.core.pose_residual import PoseResidual
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 
 @pytest.mark.parametrize("rule", ["euler", "trapezoidal"])
 @pytest.mark.parametrize("initial_velocity", ["measured", "fitted"])

@@ -12,8 +12,6 @@ from kideepc_ros.core.reference import (
     time_parametrised_path,
 )
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 
 def test_figure_eight_shape_and_speeds_within_bounds():
     ref = figure_eight(2.0, 1.0, 60.0)

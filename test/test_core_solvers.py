@@ -14,8 +14,6 @@ from kideepc_ros.core.plants import make_plant
 from kideepc_ros.core.reduced_rti_solver import ReducedRtiSolver
 from kideepc_ros.core.solvers import IpoptSolver, RtiSolver
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 
 def _step_data(method: str, tracking_steps: int = 30):
     """Run a short closed loop; (settings, controller, the StepData and warm start of the next

@@ -12,8 +12,6 @@ from kideepc_ros.core.solvers import SolveResult
 from kideepc_ros.core.supervisor import Supervisor
 from kideepc_ros.core.trace import Health, Phase
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 TS = 0.05
 
 

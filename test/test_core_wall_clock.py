@@ -9,8 +9,6 @@ from kideepc_ros.core.config import ControllerSettings, SimSettings
 from kideepc_ros.core.metrics import summarize
 from kideepc_ros.core.wall_clock import LOADED, TimingModel, run_wall_clock
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 STEPS = 400
 
 

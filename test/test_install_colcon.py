@@ -16,7 +16,7 @@ import pytest
 from kideepc_ros.launch import processes
 from kideepc_ros.launch.domain import lease_domain
 
-pytestmark = [pytest.mark.install, pytest.mark.slow]
+pytestmark = [pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "kideepc_ros"

@@ -18,7 +18,7 @@ import pytest
 from kideepc_ros.launch.domain import lease_domain
 from kideepc_ros.launch.processes import isolated_env
 
-pytestmark = [pytest.mark.install, pytest.mark.slow]
+pytestmark = [pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[1]
 

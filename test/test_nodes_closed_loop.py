@@ -7,14 +7,14 @@ import multiprocessing
 from collections import Counter
 
 import pytest
-from ros_fixtures import RosSession, offline_closed_loop, ros, tracking_summary  # noqa: F401
+from ros_fixtures import RosSession, offline_closed_loop, tracking_summary
 
 from kideepc_ros.core.params import load_controller_settings
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.slow]
 
 
-def test_kideepc_sim_clock_loop_matches_offline(ros: RosSession) -> None:  # noqa: F811
+def test_kideepc_sim_clock_loop_matches_offline(ros: RosSession) -> None:
     settings = load_controller_settings()
     steps = round(settings.reference_period / settings.sample_time)  # one full loop
     # The offline run goes on the other core while the ROS loop runs.

@@ -11,8 +11,6 @@ from kideepc_ros.nodes.diagnostics_cdr import (
     serialize_diagnostics,
 )
 
-pytestmark: list = []  # fast tier: rclpy messages only, no ROS graph
-
 
 def test_bytes_decode_to_the_message_rclpy_builds():
     rng = np.random.default_rng(5)

@@ -10,12 +10,12 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
-from ros_fixtures import RosSession, ros, run_node_briefly  # noqa: F401
+from ros_fixtures import RosSession, run_node_briefly
 
 from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.nodes import messages
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.slow]
 
 SETTINGS = load_controller_settings()
 ODOM_TIMEOUT_MS = 1e3 * SETTINGS.odom_timeout
@@ -25,7 +25,7 @@ def _is_zero(msg: Twist) -> bool:
     return msg.linear.x == 0.0 and msg.angular.z == 0.0
 
 
-def test_nan_odometry_stops_then_resumes(ros: RosSession) -> None:  # noqa: F811
+def test_nan_odometry_stops_then_resumes(ros: RosSession) -> None:
     """A test publisher feeds the controller (wall clock); a burst of NaN odometry."""
     records = ros.collect_records()
     commands = ros.collect(Twist, "cmd_vel")
@@ -75,7 +75,7 @@ def test_nan_odometry_stops_then_resumes(ros: RosSession) -> None:  # noqa: F811
     assert "Traceback" not in ros.log("controller")
 
 
-def test_odometry_stopping_gives_zero_within_timeout(ros: RosSession) -> None:  # noqa: F811
+def test_odometry_stopping_gives_zero_within_timeout(ros: RosSession) -> None:
     """Wall clock: the sim stops; no command is computed from odometry older than
     odom_timeout, and the controller commands zero."""
     records = ros.collect_records()
@@ -101,7 +101,7 @@ def test_odometry_stopping_gives_zero_within_timeout(ros: RosSession) -> None:  
     assert ros.stop("controller") == 0
 
 
-def test_killed_controller_sim_stops_applying_commands(ros: RosSession) -> None:  # noqa: F811
+def test_killed_controller_sim_stops_applying_commands(ros: RosSession) -> None:
     """SIGKILL the controller (no zero command on the way out): the sim's command time-out
     ends the last command and the velocity decays."""
     odoms = ros.collect(Odometry, "odom")
@@ -119,7 +119,7 @@ def test_killed_controller_sim_stops_applying_commands(ros: RosSession) -> None:
     assert ros.stop("ugv_sim") == 0
 
 
-def test_killed_controller_sim_clock_command_timeout_in_sim_time(ros: RosSession) -> None:  # noqa: F811
+def test_killed_controller_sim_clock_command_timeout_in_sim_time(ros: RosSession) -> None:
     """Sim clock, SIGKILL: the sim steps on after step_timeout with the held command until it
     is cmd_timeout old in sim time, then with zero. The applied commands are read back from
     the (noise-free) odometry: u = v_k + (v_k+1 - v_k) tau / Ts."""
@@ -177,7 +177,7 @@ def test_invalid_parameter_is_refused_by_name() -> None:
         assert "Traceback" not in output, output
 
 
-def test_sigterm_exits_zero_with_a_final_zero_command(ros: RosSession) -> None:  # noqa: F811
+def test_sigterm_exits_zero_with_a_final_zero_command(ros: RosSession) -> None:
     records = ros.collect_records()
     commands = ros.collect(Twist, "cmd_vel")
     ros.start("ugv_sim")
@@ -193,7 +193,7 @@ def test_sigterm_exits_zero_with_a_final_zero_command(ros: RosSession) -> None: 
     assert _is_zero(commands[-1]), "zero Twist on shutdown"
 
 
-def test_sim_clock_controller_exits_while_the_clock_is_stopped(ros: RosSession) -> None:  # noqa: F811
+def test_sim_clock_controller_exits_while_the_clock_is_stopped(ros: RosSession) -> None:
     """No /clock at all (the sim is gone): the controller waits on ROS time, yet a signal
     still ends it promptly with exit code 0."""
     commands = ros.node.create_subscription(Twist, "cmd_vel", lambda _msg: None, 10)
@@ -205,7 +205,7 @@ def test_sim_clock_controller_exits_while_the_clock_is_stopped(ros: RosSession) 
     assert "Traceback" not in ros.log("controller")
 
 
-def test_signal_during_construction_still_shuts_down_cleanly(ros: RosSession) -> None:  # noqa: F811
+def test_signal_during_construction_still_shuts_down_cleanly(ros: RosSession) -> None:
     """SIGTERM while the solver is being built: the node is completed, then shut down the
     normal way (zero command sent), exit code 0."""
     process = ros.start("controller", "clock_mode:=sim")  # logs before building the solver

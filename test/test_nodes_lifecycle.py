@@ -12,13 +12,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
-from ros_fixtures import RosSession, ros  # noqa: F401
+from ros_fixtures import RosSession
 
 from kideepc_ros.core.metrics import euclidean_errors
 from kideepc_ros.core.params import load_controller_settings
 from kideepc_ros.core.trace import TickRecord
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.slow]
 
 SERVICE_TIMEOUT = 30.0
 
@@ -26,7 +26,7 @@ SERVICE_TIMEOUT = 30.0
 class LifecycleClient:
     """What nav2's lifecycle manager does to one node: get_state / change_state."""
 
-    def __init__(self, ros: RosSession, node: str) -> None:  # noqa: F811
+    def __init__(self, ros: RosSession, node: str) -> None:
         self.ros = ros
         self.change = ros.node.create_client(ChangeState, f"{node}/change_state")
         self.get = ros.node.create_client(GetState, f"{node}/get_state")
@@ -59,7 +59,7 @@ def _tracking(records: list[tuple[bytes, TickRecord]], since: int) -> int:
 
 
 @pytest.mark.parametrize("stamped", [False, True], ids=["twist", "twist_stamped"])
-def test_lifecycle_manager_drives_the_controller(ros: RosSession, stamped: bool) -> None:  # noqa: F811
+def test_lifecycle_manager_drives_the_controller(ros: RosSession, stamped: bool) -> None:
     settings = load_controller_settings()
     flag = f"stamped_commands:={str(stamped).lower()}"
     records = ros.collect_records()
@@ -126,7 +126,7 @@ def messages_command(msg: Twist | TwistStamped, stamped: bool) -> tuple[float, f
     return (twist.linear.x, twist.angular.z)
 
 
-def test_namespaced_robot_topics_services_and_status_name(ros: RosSession) -> None:  # noqa: F811
+def test_namespaced_robot_topics_services_and_status_name(ros: RosSession) -> None:
     """Under ``__ns:=/robot1`` every name is the robot's: odom, cmd_vel, ~/reference, the
     lifecycle services; /diagnostics and /clock stay global, the status names the node."""
     namespace = ("-r", "__ns:=/robot1")

@@ -23,12 +23,26 @@ from kideepc_ros.core.trace import STATUS_NAME, TickRecord
 from kideepc_ros.nodes.messages import path, quaternion_yaw, stamp_seconds
 from kideepc_ros.nodes.path_cdr import PathSerializer
 
-pytestmark = [pytest.mark.ros]
-
 SETTINGS = load_controller_settings()
 TS = SETTINGS.sample_time
 TRACKING_TICKS = 30
 MIN_ODOMETRY = 50
+MIN_OVERLAP = 20
+"""Odometry messages the probe must see inside the ticks it saw (see :func:`_overlap`)."""
+
+
+def _step(msg: Odometry) -> int:
+    return round(stamp_seconds(msg.header.stamp) / TS)
+
+
+def _overlap(odoms: list[Odometry], records: list[tuple[bytes, TickRecord]]) -> int:
+    """The odometry messages stamped within the ticks whose diagnostics the probe received
+    (it may discover the controller's diagnostics and the sim's odometry at different
+    times: the two streams overlap only from the later of the two)."""
+    if not records:
+        return 0
+    first, last = round(records[0][1].stamp / TS), round(records[-1][1].stamp / TS)
+    return sum(first <= _step(m) <= last for m in odoms)
 
 
 @pytest.fixture(scope="module")
@@ -50,10 +64,11 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
         ros.wait_subscriptions_matched(alive=("controller",), skip=("/odom",))
         ros.start("ugv_sim", "clock_mode:=sim", "step_timeout:=30.0")
         # The probe may discover the sim (odometry) only after some steps: the loop goes on
-        # until it has seen some of both.
+        # until it has seen enough of both, at the same ticks.
         finished = ros.spin_until(
             lambda: bool(records) and records[-1][1].tracking_step >= TRACKING_TICKS
-            and len(topics["odom"]) >= MIN_ODOMETRY, timeout=300.0,
+            and len(topics["odom"]) >= MIN_ODOMETRY
+            and _overlap(topics["odom"], records) >= MIN_OVERLAP, timeout=300.0,
             alive=("ugv_sim", "controller"))
         assert finished, ros.logs()
         yield {"ros": ros, "records": records, **topics}
@@ -81,12 +96,11 @@ def test_odometry_frames_quaternion_and_twist(run: dict[str, Any]) -> None:
             assert abs(wrap_angle(quaternion_yaw(q) - record.theta)) < 1e-9
     # The probe may miss the first ticks' diagnostics (the controller's writer matches the
     # probe a little after the probe sees it): every odometry inside the ticks it did see
-    # must match its tick's state.
-    covered = [m for m in odoms if min(records) <= round(stamp_seconds(m.header.stamp) / TS)
-               <= max(records)]
-    if len(covered) < 20:  # seen on CI now and then: the probe's two streams did not overlap
-        pytest.skip(f"the probe saw {len(covered)} odometry messages inside the ticks it saw "
-                    f"(steps {min(records)}..{max(records)}): discovery timing, see README")
+    # must match its tick's state. The run went on until there were MIN_OVERLAP of those.
+    covered = [m for m in odoms if min(records) <= _step(m) <= max(records)]
+    assert len(covered) >= MIN_OVERLAP, (
+        f"the probe saw {len(covered)} odometry messages inside the ticks it saw (steps "
+        f"{min(records)}..{max(records)}), fewer than the run waited for")
     assert matched >= len(covered) - 2, (matched, len(covered))
     assert max(m.twist.twist.linear.x for m in odoms) > 0.1, "the robot moved"
 

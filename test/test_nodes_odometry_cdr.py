@@ -9,8 +9,6 @@ from rclpy.serialization import serialize_message
 
 from kideepc_ros.nodes.odometry_cdr import OdometryReader, fields_of, parse_odometry
 
-pytestmark: list = []  # fast tier: rclpy messages only, no ROS graph
-
 
 def message(rng: np.random.Generator, frame: str, child: str, q=None) -> Odometry:
     msg = Odometry()

@@ -9,14 +9,12 @@ from geometry_msgs.msg import Twist, Vector3
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from ros_fixtures import RosSession, ros  # noqa: F401
+from ros_fixtures import RosSession
 
 from kideepc_ros.nodes import messages
 
-pytestmark = [pytest.mark.ros]
 
-
-def _set(ros: RosSession, client, name: str, value: float):  # noqa: F811
+def _set(ros: RosSession, client, name: str, value: float):
     request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
         type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
     future = client.call_async(request)
@@ -33,7 +31,7 @@ def _decay_time_constant(odoms: list[Odometry], since: float) -> float:
     return (t1 - t0) / math.log(v0 / v1)
 
 
-def test_tau_v_can_be_changed_while_the_sim_runs(ros: RosSession) -> None:  # noqa: F811
+def test_tau_v_can_be_changed_while_the_sim_runs(ros: RosSession) -> None:
     odoms = ros.collect(Odometry, "odom", depth=5000)
     commands = ros.node.create_publisher(Twist, "cmd_vel", 10)
     ros.start("ugv_sim")

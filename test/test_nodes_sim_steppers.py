@@ -7,9 +7,6 @@ from kideepc_ros.core.config import SimSettings
 from kideepc_ros.core.plants import HeldCommand, make_plant
 from kideepc_ros.nodes.sim_steppers import RealTimePlant
 
-pytestmark: list = []  # fast tier: the stepper with a stand-in node, no ROS graph
-
-
 START_NS = 1_000_000_000_000
 """The clock's time when the plant starts (ns)."""
 

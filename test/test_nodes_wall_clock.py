@@ -16,11 +16,11 @@ import sys
 
 import pytest
 from geometry_msgs.msg import Twist
-from ros_fixtures import RosSession, ros, tracking_summary  # noqa: F401
+from ros_fixtures import RosSession, tracking_summary
 
 from kideepc_ros.core.params import load_controller_settings
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.slow]
 
 SETTINGS = load_controller_settings()
 TRACKING_TICKS = 400
@@ -31,7 +31,7 @@ VM's host freezes it for 0.1-0.4 s now and then (a 0.4 s freeze is a stop and a 
 in a bad minute more often; the tight bounds are in test_core_wall_clock.py, replayed."""
 
 
-def test_wall_clock_closed_loop_tracks(ros: RosSession) -> None:  # noqa: F811
+def test_wall_clock_closed_loop_tracks(ros: RosSession) -> None:
     records = ros.collect_records()
     commands = ros.collect(Twist, "cmd_vel")
     ros.start("controller")
@@ -55,7 +55,7 @@ def test_wall_clock_closed_loop_tracks(ros: RosSession) -> None:  # noqa: F811
     assert commands[-1].linear.x == commands[-1].angular.z == 0.0  # zero on shutdown
 
 
-def test_watch_checks_a_running_controller_from_its_odometry(ros: RosSession) -> None:  # noqa: F811
+def test_watch_checks_a_running_controller_from_its_odometry(ros: RosSession) -> None:
     ros.start("controller")
     ros.start("ugv_sim")
     watch = subprocess.run([sys.executable, "-m", "kideepc_ros.cli", "watch", "--duration", "5"],

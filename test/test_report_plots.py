@@ -7,8 +7,6 @@ import pytest
 from kideepc_ros.core.trace import TickRecord, Trace
 from kideepc_ros.report import comparison, plots
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 
 def _trace(method: str, offset: float, n: int = 80) -> Trace:
     t = np.arange(n) * 0.05

@@ -24,8 +24,6 @@ from kideepc_ros.view.convert import (
     tick_schema,
 )
 
-pytestmark: list = []  # fast tier: no ROS, no install
-
 
 def _record(**fields: object) -> TickRecord:
     base = dict(stamp=12.5, phase="tracking", method="kideepc", tracking_step=3, x=1.0, y=2.0,

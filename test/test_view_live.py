@@ -26,8 +26,6 @@ from kideepc_ros.bag import bag_topics, jazzy_typestore
 from kideepc_ros.launch import processes
 from kideepc_ros.view import FORWARDED_TOPICS, LIVE_TOPICS, TICK_TOPIC, layout_path
 
-pytestmark = [pytest.mark.ros]
-
 WATCH_TIMEOUT = 240.0
 """Wall seconds for every channel to deliver (collection, then tracking, on 2 busy cores)."""
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
