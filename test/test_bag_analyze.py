@@ -63,6 +63,7 @@ def test_analyze_reproduces_core_metrics_and_draws_both_figures(tmp_path: Path) 
     assert first["steps"] == 150
 
 
+@pytest.mark.slow  # over 10 s in the fast tier
 def test_two_bags_give_the_papers_table_side_by_side(tmp_path: Path) -> None:
     kideepc = synthetic_records("kideepc", noise=0.03, seed=1)
     deepc = synthetic_records("deepc", noise=0.4, fail_every=10, seed=2)

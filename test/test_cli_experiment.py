@@ -12,6 +12,7 @@ METRIC_KEYS = {"method", "steps", "mean_error_m", "rms_error_m", "max_error_m",
                "solver_failures", "mean_abs_du", "solve_ms"}
 
 
+@pytest.mark.slow  # over 10 s in the fast tier
 def test_experiment_all_writes_metrics_plots_and_comparison(tmp_path):
     out = tmp_path / "exp"
     assert main(["experiment", "--method", "all", "--steps", "60", "--out", str(out),
@@ -119,6 +120,7 @@ def test_sweep_writes_a_table_and_a_plot(tmp_path):
     assert "| lag | 40 | nmpc | 0.01 | 0.01 |" in (out / "sweep.md").read_text()
 
 
+@pytest.mark.slow  # over 10 s in the fast tier
 def test_bench_sweep_fits_growth_and_plots(tmp_path):
     out = tmp_path / "sweep"
     assert main(["bench", "--steps", "12", "--methods", "kideepc", "--solvers", "rti/daqp",

@@ -28,6 +28,7 @@ def test_kideepc_closed_loop_regression(kideepc_run):
     assert np.all(tracked.state[:, 3] >= -1e-9) and np.all(tracked.state[:, 3] <= 1.0)
 
 
+@pytest.mark.slow  # over 10 s in the fast tier
 def test_nmpc_bound_and_deepc_run():
     nmpc = summarize(run_closed_loop(load_controller_settings(overrides={"method": "nmpc"}),
                                      load_sim_settings(), 300))
@@ -131,6 +132,7 @@ def test_commands_are_clipped_and_finite():
     assert np.all(result.u >= settings.u_min) and np.all(result.u <= settings.u_max)
 
 
+@pytest.mark.slow  # over 10 s in the fast tier
 def test_reduced_form_matches_the_full_form_in_closed_loop():
     # Noise-free data of exact rank m L + n + 1: the same optimisation problem (issue 10).
     # Over 400 steps the two differed by 0.1-5 % with the rounding of one build to the
