@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from kideepc_ros.cli import main
-from kideepc_ros.cli.demo import fleet_names
+from kideepc_ros.cli.demo_commands import fleet_names
 from kideepc_ros.core.config import ConfigError
 from kideepc_ros.launch import processes
 from kideepc_ros.nodes import fleet

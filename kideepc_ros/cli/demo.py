@@ -23,9 +23,6 @@ lasted its duration.
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import importlib.util
-import math
 import signal
 import subprocess
 import sys
@@ -33,18 +30,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..bag.robots import SIM_CLOCK_TOPIC, recorder_topics, robot_topic
-from ..core import metrics
+from ..bag.robots import robot_topic
 from ..core.config import ConfigError, ControllerSettings, SimSettings, choices
-from ..core.experiment import run_closed_loop
-from ..core.metrics import VERDICT_ERROR_RATIO, summarize, verdict
-from ..core.params import load_controller_settings, load_sim_settings, read_params_file
-from ..core.trace import TickRecord, Trace
+from ..core.params import load_controller_settings, read_params_file
 from ..launch import processes, resources
 from ..launch.domain import lease_domain
 from ..launch.follow import TickFollower
 from ..launch.signals import StopRequest
-from ..report.markdown import table
 from .common import (
     HelpFormatter,
     empty_directory,
@@ -54,15 +46,21 @@ from .common import (
     positive_int,
     write_json,
 )
+from .demo_commands import child_commands, child_name, fleet_names, namespaces
+from .demo_report import (
+    add_process_facts,
+    judge,
+    process_facts_text,
+    robots_report,
+    robots_table,
+    single_report,
+    single_table,
+)
 
 START_TIMEOUT = 120.0
 """Wall seconds allowed for the controller to build its solver and appear."""
 STALL_TIMEOUT = 60.0
 """Wall seconds without a new tick that uses odometry before the demo gives up."""
-FLEET_STEP_TIMEOUT = 30.0
-"""Sim clock, several robots: each sim's ``step_timeout`` (wall s). Its wait for the command
-of a step includes the other robots' steps (ROS time waits for the slowest) and, at the
-start, their start-up; a step that timed out would make the run depend on the machine."""
 COMPOSITIONS = ("processes", "fleet")
 """``--composition``: one process per node, or every robot's nodes in one fleet process."""
 FLEET_STOP_TIMEOUT = 1.0
@@ -135,109 +133,6 @@ def _settings(args: argparse.Namespace) -> ControllerSettings:
     return load_controller_settings(path, overrides)
 
 
-def _config_for(args: argparse.Namespace, node: str) -> Path | None:
-    """``--config`` if it has a section for ``node``, else None (the packaged file)."""
-    if args.config is None:
-        return None
-    try:
-        read_params_file(args.config, node)
-    except ConfigError:
-        return None
-    return args.config
-
-
-def _sim_config(args: argparse.Namespace) -> Path | None:
-    """``--config`` if it has an 'ugv_sim:' section, else None (the packaged one)."""
-    return _config_for(args, "ugv_sim")
-
-
-def _params_file(args: argparse.Namespace, node: str) -> list[str]:
-    path = _config_for(args, node)
-    return ["--params-file", str(path.resolve())] if path else []
-
-
-def namespaces(robots: int) -> list[str]:
-    """The robots' namespaces: none for one robot, ``/robot1`` .. ``/robot<K>`` for K."""
-    return [""] if robots == 1 else [f"/robot{i}" for i in range(1, robots + 1)]
-
-
-def _child(namespace: str, node: str) -> str:
-    """A child's name: the node's, prefixed with its robot for several robots."""
-    return f"{namespace.strip('/')}/{node}" if namespace else node
-
-
-def _yaml_list(items: list[str]) -> str:
-    """A string list as a ``-p name:=[...]`` value."""
-    return "[" + ", ".join(f"'{item}'" for item in items) + "]"
-
-
-def _commands(args: argparse.Namespace, settings: ControllerSettings,
-              out: Path) -> dict[str, list[str]]:
-    robots = namespaces(getattr(args, "robots", 1))
-    fleet_clock = robots != [""] and args.clock == "sim"
-    record = bool(not args.no_record and importlib.util.find_spec("kideepc_ros.nodes.recorder"))
-    commands: dict[str, list[str]] = {}
-    if getattr(args, "view", False):  # first: it watches the run from its start
-        commands["view"] = [sys.executable, "-m", "kideepc_ros.cli", "view", "--port",
-                            str(args.view_port), *(["--namespace", robots[0]] if robots[0]
-                                                   else [])]
-    hosted: list[list[tuple[str, list[str]]]] = []  # each robot's nodes, in a fleet
-    for namespace in robots:
-        nodes = _robot_nodes(args, settings, namespace, record)
-        if getattr(args, "composition", "processes") == "fleet":
-            hosted.append(list(nodes.values()))
-        else:
-            commands.update({child: processes.node_command(*node)
-                             for child, node in nodes.items()})
-    fleets = fleet_names(len(robots), getattr(args, "fleets", 1)) if hosted else []
-    for index, name in enumerate(fleets):  # each starts its sims once observed
-        commands[name] = processes.fleet_command(
-            [node for robot in hosted[index::len(fleets)] for node in robot], 1 + int(record))
-    if record:
-        recorder = ["-p", f"output:={(out / 'bag').resolve()}"]
-        if robots != [""]:  # every robot's topics (the run's own are /odom, ...: one robot's)
-            topics = [t for ns in robots for t in recorder_topics(ns, sim_clock=fleet_clock)]
-            recorder += ["-p", f"topics:={_yaml_list(topics)}"]
-        commands["recorder"] = processes.node_command("recorder", recorder)
-    if fleet_clock:  # /clock: the controllers and the recorder wait for it
-        clocks = [robot_topic(ns, SIM_CLOCK_TOPIC) for ns in robots]
-        commands["sim_clock"] = processes.node_command(
-            "sim_clock", ["-p", f"clocks:={_yaml_list(clocks)}",
-                          "-p", f"subscribers:={len(robots) + int(record)}"])
-    return commands
-
-
-def fleet_names(robots: int, fleets: int) -> list[str]:
-    """The fleet processes' child names: ``fleet`` for one, ``fleet1`` .. ``fleet<N>``.
-
-    Raises:
-        ConfigError: more fleet processes than robots.
-    """
-    if fleets > robots:
-        raise ConfigError(f"--fleets {fleets}: more fleet processes than --robots {robots}")
-    return ["fleet"] if fleets == 1 else [f"fleet{i}" for i in range(1, fleets + 1)]
-
-
-def _robot_nodes(args: argparse.Namespace, settings: ControllerSettings, namespace: str,
-                 record: bool) -> dict[str, tuple[str, list[str]]]:
-    """A robot's controller and sim: child name -> (node, its ``--ros-args`` tokens)."""
-    remap = ["-r", f"__ns:={namespace}"] if namespace else []
-    controller = [*remap, *_params_file(args, "controller"), "-p", f"method:={settings.method}",
-                  "-p", f"clock_mode:={args.clock}"]
-    sim = [*remap, *_params_file(args, "ugv_sim"), "-p", f"clock_mode:={args.clock}"]
-    if getattr(args, "plant", None):
-        sim += ["-p", f"plant:={args.plant}"]
-    if args.clock == "sim":
-        controller += ["-p", "use_sim_time:=true"]
-        if namespace:  # its own time in its namespace; sim_clock publishes /clock
-            sim += ["-r", f"/clock:={robot_topic(namespace, SIM_CLOCK_TOPIC)}",
-                    "-p", f"step_timeout:={FLEET_STEP_TIMEOUT}"]
-    if record:  # the sim's first step waits until the recorder sees odom and its clock too
-        sim += ["-p", "subscribers:=2"]
-    return {_child(namespace, "controller"): ("controller", controller),
-            _child(namespace, "ugv_sim"): ("ugv_sim", sim)}
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the demo; 0 when the run completed and every child exited with 0 (a ConfigError:
     2, mapped by :func:`kideepc_ros.cli.main`)."""
@@ -255,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--fleets needs --composition fleet")
     out = empty_directory(args.out or Path(time.strftime("runs/demo-%Y%m%d-%H%M%S")))
     (out / "logs").mkdir(parents=True, exist_ok=True)
-    commands = _commands(args, settings, out)
+    commands = child_commands(args, settings, out)
     if "view" in commands:
         from ..view import layout_path
 
@@ -275,42 +170,22 @@ def run(args: argparse.Namespace) -> int:
         for s, handler in previous.items():
             signal.signal(s, handler)
     if robots > 1:
-        report = _robots_report(settings, args, duration, out, lease.domain_id, outcome)
-        _add_process_facts(report, args, outcome)
+        report = robots_report(settings, args, duration, out, lease.domain_id, outcome)
+        add_process_facts(report, args, outcome)
         write_json(out / "demo.json", report)
-        print(_robots_table(report) + _process_facts_text(report))
+        print(robots_table(report) + process_facts_text(report))
         if outcome["interrupted"]:
             return 130
         return 0 if report["completed"] and not any(report["exit_codes"].values()) else 1
-    report = _report(settings, args.clock, duration, out, lease.domain_id, outcome)
+    report = single_report(settings, args.clock, duration, out, lease.domain_id, outcome)
     report["load_processes"] = args.load
-    _judge(report, settings, args)
-    _add_process_facts(report, args, outcome)
+    judge(report, settings, args)
+    add_process_facts(report, args, outcome)
     write_json(out / "demo.json", report)
-    print(_table(report) + _process_facts_text(report))
+    print(single_table(report) + process_facts_text(report))
     if outcome["interrupted"]:
         return 130
     return 0 if report["completed"] and not any(report["exit_codes"].values()) else 1
-
-
-def _add_process_facts(report: dict[str, Any], args: argparse.Namespace,
-                       outcome: dict[str, Any]) -> None:
-    """How the nodes ran: ``composition`` and ``resources`` (memory, scheduling)."""
-    report["composition"] = getattr(args, "composition", "processes")
-    report["fleet_processes"] = (getattr(args, "fleets", 1)
-                                 if report["composition"] == "fleet" else 0)
-    report["resources"] = outcome.get("resources")
-    if report["resources"]:
-        report["scheduling"] = report["resources"]["scheduling"]
-
-
-def _process_facts_text(report: dict[str, Any]) -> str:
-    """The report's line on the processes (after the table)."""
-    facts = report.get("resources")
-    count = report.get("fleet_processes", 0)
-    where = ("one process per node" if report["composition"] == "processes" else
-             "one fleet process" if count == 1 else f"{count} fleet processes")
-    return f"\n{where}: {resources.text(facts)}" if facts else f"\n{where}"
 
 
 def _run_children(commands: dict[str, list[str]], domain_id: int, settings: ControllerSettings,
@@ -322,8 +197,8 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
     robots = robots or [""]
     fleets = [name for name in commands if name.startswith("fleet")]
     fleet = bool(fleets)
-    controllers = [_child(ns, "controller") for ns in robots]
-    sims = [_child(ns, "ugv_sim") for ns in robots]
+    controllers = [child_name(ns, "controller") for ns in robots]
+    sims = [child_name(ns, "ugv_sim") for ns in robots]
     robot_nodes = fleets or [*controllers, *sims]
     env = processes.isolated_env(domain_id)
     children: dict[str, subprocess.Popen] = {}
@@ -389,151 +264,4 @@ def _run_children(commands: dict[str, list[str]], domain_id: int, settings: Cont
         outcome["wall_time_s"] = time.monotonic() - start
     return outcome
 
-
-def _robots_report(settings: ControllerSettings, args: argparse.Namespace, duration: float,
-                   out: Path, domain_id: int, outcome: dict[str, Any]) -> dict[str, Any]:
-    """``demo.json`` of several robots: each robot's figures (as one robot's demo) and the
-    totals; the verdict of each against the one offline run of the configuration."""
-    robots: dict[str, Any] = {}
-    for namespace in namespaces(args.robots):
-        node = f"{namespace}/controller"
-        codes = {name: code for name, code in outcome["exit_codes"].items()
-                 if name.startswith(namespace.strip("/") + "/")}
-        report = _report(settings, args.clock, duration, out, domain_id,
-                         {**outcome, "records": outcome["by_node"].get(node, []),
-                          "exit_codes": codes})
-        _judge(report, settings, args)
-        robots[namespace] = report
-    rows = list(robots.values())
-    work_p99 = [r["work_ms"]["p99"] for r in rows]
-    errors = [r["mean_error_m"] for r in rows]
-    return {
-        "method": settings.method, "solver": settings.solver, "clock": args.clock,
-        "duration_s": duration, "robots": robots, "robot_count": len(robots),
-        "completed": outcome["completed"], "error": outcome["error"], "domain_id": domain_id,
-        "wall_time_s": outcome.get("wall_time_s", math.nan),
-        "exit_codes": outcome["exit_codes"], "load_processes": args.load,
-        "bag": str(out / "bag") if (out / "bag").exists() else None,
-        "totals": {
-            "mean_error_m": sum(errors) / len(errors) if errors else math.nan,
-            "max_mean_error_m": max(errors, default=math.nan),
-            "failures": sum(r["failures"] for r in rows),
-            "deadline_misses": sum(r["deadline_misses"] for r in rows),
-            "stamp_mismatches": sum(r["stamp_mismatches"] for r in rows),
-            "stale_odom": sum(r["stale_odom"] for r in rows),
-            "work_ms_p99_max": max(work_p99, default=math.nan),
-            "ticks": sum(r["ticks"] for r in rows),
-            "ticks_expected": sum(r["ticks_expected"] for r in rows),
-            "verdicts": [r["verdict"] for r in rows]},
-        "logs": str(out / "logs"),
-    }
-
-
-def _robots_table(report: dict[str, Any]) -> str:
-    head = (f"kideepc demo: {report['robot_count']} robots, {report['method']} "
-            f"({report['solver']}), {report['clock']} clock, {report['duration_s']:g} s of ROS "
-            f"time in {report['wall_time_s']:.1f} s wall (domain {report['domain_id']})")
-    rows = []
-    for namespace, r in report["robots"].items():
-        w = r["work_ms"]
-        rows.append([namespace, f"{r['mean_error_m']:.4f}", str(r["failures"]),
-                     str(r["deadline_misses"]), str(r["stamp_mismatches"]),
-                     f"{w['median']:.2f} / {w['p99']:.2f} / {w['max']:.2f}",
-                     f"{r['ticks']}/{r['ticks_expected']}", r["verdict"]])
-    t = report["totals"]
-    rows.append(["total", f"{t['mean_error_m']:.4f} (mean; worst {t['max_mean_error_m']:.4f})",
-                 str(t["failures"]), str(t["deadline_misses"]), str(t["stamp_mismatches"]),
-                 f"p99 worst {t['work_ms_p99_max']:.2f}", f"{t['ticks']}/{t['ticks_expected']}",
-                 ""])
-    lines = [head, *table(["robot", "mean error [m]", "failures", "deadline misses",
-                           "stamp mismatches", "tick work median / p99 / max [ms]", "ticks",
-                           "verdict"], rows, "lrrrrlll")]
-    codes = ", ".join(f"{k} {v}" for k, v in report["exit_codes"].items())
-    lines.append(f"exit codes: {codes}")
-    if report["error"]:
-        lines.append(f"NOT COMPLETED: {report['error']}")
-    lines.append(f"report {Path(report['logs']).parent / 'demo.json'}"
-                 + (f"; bag {report['bag']}" if report.get("bag") else ""))
-    return "\n".join(lines)
-
-
-def _report(settings: ControllerSettings, clock: str, duration: float, out: Path,
-            domain_id: int, outcome: dict[str, Any]) -> dict[str, Any]:
-    """The figures of ``demo.json``, all from core.metrics over the received tick records."""
-    records: list[TickRecord] = outcome["records"]
-    active = [r for r in records if r.phase != "stopped"]
-    end = active[0].stamp + duration - 0.5 * settings.sample_time if active else math.inf
-    trace = Trace([r for r in records if r.stamp < end], method=settings.method)
-    summary = metrics.summarize(trace)
-    run = trace.records
-    last = run[-1] if run else TickRecord()
-    expected = metrics.expected_ticks([r.stamp for r in run], settings.sample_time)
-    bag = out / "bag"
-    return {
-        "method": settings.method, "solver": settings.solver, "clock": clock,
-        "duration_s": duration, "completed": outcome["completed"], "error": outcome["error"],
-        "domain_id": domain_id, "wall_time_s": outcome.get("wall_time_s", math.nan),
-        "ticks": len(run), "ticks_expected": expected, "tracking_ticks": summary["steps"],
-        "mean_error_m": summary["mean_error_m"], "metrics": summary,
-        "failures": last.failures, "solve_ms": summary["solve_ms"],
-        "work_ms": summary["work_ms"], "jitter_ms": summary["jitter_ms"],
-        "work_ms_all_ticks": metrics.timing_ms(trace.work_time),
-        "deadline_misses": last.deadline_misses, "stamp_mismatches": last.stamp_mismatches,
-        "stale_odom": last.stale_odom, "pe_rank": [last.pe_rank, last.pe_required],
-        "exit_codes": outcome["exit_codes"],
-        "bag": str(bag) if bag.exists() else None, "logs": str(out / "logs"),
-    }
-
-
-def _judge(report: dict[str, Any], settings: ControllerSettings,
-           args: argparse.Namespace) -> None:
-    """The run's verdict: against the offline (lock-stepped) run of the same configuration
-    and tracking steps, computed now that the ROS run is over (it equals the sim-clock ROS
-    run, tested), and on the run's health counters."""
-    baseline = None
-    steps = report["tracking_ticks"]
-    if steps:
-        plant = load_sim_settings(_sim_config(args), {"plant": args.plant}
-                                  if getattr(args, "plant", None) else None)
-        offline = run_closed_loop(settings, plant, steps)
-        # On the odometry, as the ROS run's error is: with odometry noise the true-position
-        # error offline is the smaller figure, and the ratio would blame the noise.
-        baseline = summarize(dataclasses.replace(offline, truth=None))["mean_error_m"]
-    report["baseline_mean_error_m"] = baseline
-    report["verdict"], report["verdict_reasons"] = verdict(report["metrics"], baseline)
-
-
-def _table(report: dict[str, Any]) -> str:
-    def ms(timing: dict[str, float]) -> str:
-        return f"median {timing['median']:.2f} ms, p99 {timing['p99']:.2f} ms, " \
-               f"max {timing['max']:.2f} ms"
-
-    m = report["metrics"]
-    codes = ", ".join(f"{k} {v}" for k, v in report["exit_codes"].items())
-    lines = [
-        f"kideepc demo: {report['method']} ({report['solver']}), {report['clock']} clock, "
-        f"{report['duration_s']:g} s of ROS time in {report['wall_time_s']:.1f} s wall "
-        f"(domain {report['domain_id']})",
-        f"  mean error        {m['mean_error_m']:.4f} m (rms {m['rms_error_m']:.4f}, max "
-        f"{m['max_error_m']:.4f}) over {report['tracking_ticks']} tracking ticks",
-        f"  solver failures   {report['failures']}",
-        f"  solve time        {ms(report['solve_ms'])}",
-        f"  tick work         {ms(report['work_ms'])} (tracking ticks)",
-        f"  deadline misses   {report['deadline_misses']}",
-        f"  stamp mismatches  {report['stamp_mismatches']}",
-        f"  off the tick grid {report['metrics']['off_grid']} (kept out of the data window)",
-        f"  ticks             {report['ticks']} received of {report['ticks_expected']}, "
-        f"{report['stale_odom']} stopped on stale odometry",
-        f"  exit codes        {codes}",
-    ]
-    if report["error"]:
-        lines.append(f"  NOT COMPLETED     {report['error']}")
-    baseline = report.get("baseline_mean_error_m")
-    reasons = "; ".join(report.get("verdict_reasons", [])) or (
-        f"within {VERDICT_ERROR_RATIO:g}x the lock-stepped {baseline:.4f} m, few gaps"
-        if baseline is not None else "")
-    lines.append(f"  verdict           {report.get('verdict', '?')}: {reasons}")
-    lines.append(f"  report            {Path(report['logs']).parent / 'demo.json'}"
-                 + (f"; bag {report['bag']}" if report["bag"] else ""))
-    return "\n".join(lines)
 
