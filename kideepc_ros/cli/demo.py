@@ -171,18 +171,15 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(s, handler)
     if robots > 1:
         report = robots_report(settings, args, duration, out, lease.domain_id, outcome)
-        add_process_facts(report, args, outcome)
-        write_json(out / "demo.json", report)
-        print(robots_table(report) + process_facts_text(report))
-        if outcome["interrupted"]:
-            return 130
-        return 0 if report["completed"] and not any(report["exit_codes"].values()) else 1
-    report = single_report(settings, args.clock, duration, out, lease.domain_id, outcome)
-    report["load_processes"] = args.load
-    judge(report, settings, args)
+        text = robots_table
+    else:
+        report = single_report(settings, args.clock, duration, out, lease.domain_id, outcome)
+        report["load_processes"] = args.load
+        judge(report, settings, args)
+        text = single_table
     add_process_facts(report, args, outcome)
     write_json(out / "demo.json", report)
-    print(single_table(report) + process_facts_text(report))
+    print(text(report) + process_facts_text(report))
     if outcome["interrupted"]:
         return 130
     return 0 if report["completed"] and not any(report["exit_codes"].values()) else 1
