@@ -36,38 +36,55 @@ MESSAGE_DATA = 1
 
 async def _watch(url: str, expected: set[str], timeout: float) -> dict[str, dict[str, Any]]:
     """Subscribe to every advertised channel until each (and every ``expected`` topic) has a
-    message or ``timeout``; per topic: schema, encoding, message count, first payload."""
+    message or ``timeout``; per topic: schema, encoding, message count, first payload.
+
+    As a client must: channels the server unadvertises are dropped, and a channel still
+    silent a second after its subscription is subscribed again (a subscription that raced
+    the channel's registration is refused by the server with a status message)."""
     channels: dict[int, dict[str, Any]] = {}
     by_subscription: dict[int, int] = {}
     loop = asyncio.get_running_loop()
     deadline = loop.time() + timeout
+
+    async def subscribe(socket, ids: list[int]) -> None:
+        subscriptions = []
+        for channel_id in ids:
+            by_subscription[len(by_subscription) + 1] = channel_id
+            subscriptions.append({"id": len(by_subscription), "channelId": channel_id})
+            channels[channel_id]["subscribed"] = loop.time()
+        if subscriptions:
+            await socket.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+
     async with connect(url, subprotocols=SUBPROTOCOLS, max_size=None) as socket:
         assert socket.subprotocol in SUBPROTOCOLS
         while loop.time() < deadline:
             topics = {c["topic"] for c in channels.values()}
             if expected <= topics and all(c["count"] for c in channels.values()):
                 break
+            await subscribe(socket, [i for i, c in channels.items()
+                                     if not c["count"] and loop.time() - c["subscribed"] > 1.0])
             try:
-                frame = await asyncio.wait_for(socket.recv(), deadline - loop.time())
+                frame = await asyncio.wait_for(socket.recv(),
+                                               min(1.0, max(deadline - loop.time(), 0.0)))
             except TimeoutError:
-                break
+                continue
             if isinstance(frame, str):
                 message = json.loads(frame)
                 if message["op"] == "advertise":
                     new = [c for c in message["channels"] if c["id"] not in channels]
-                    subscriptions = []
                     for channel in new:
-                        channels[channel["id"]] = {**channel, "count": 0, "first": b""}
-                        by_subscription[len(by_subscription) + 1] = channel["id"]
-                        subscriptions.append({"id": len(by_subscription),
-                                              "channelId": channel["id"]})
-                    await socket.send(json.dumps({"op": "subscribe",
-                                                  "subscriptions": subscriptions}))
+                        channels[channel["id"]] = {**channel, "count": 0, "first": b"",
+                                                   "subscribed": 0.0}
+                    await subscribe(socket, [c["id"] for c in new])
+                elif message["op"] == "unadvertise":
+                    for channel_id in message["channelIds"]:
+                        channels.pop(channel_id, None)
             elif frame[0] == MESSAGE_DATA:
                 subscription, _log_time = struct.unpack_from("<IQ", frame, 1)
-                channel = channels[by_subscription[subscription]]
-                channel["count"] += 1
-                channel["first"] = channel["first"] or bytes(frame[13:])
+                channel = channels.get(by_subscription[subscription])
+                if channel is not None:
+                    channel["count"] += 1
+                    channel["first"] = channel["first"] or bytes(frame[13:])
     return {c["topic"]: {"schema": c.get("schemaName", ""), "encoding": c["encoding"],
                          "count": c["count"], "first": c["first"]} for c in channels.values()}
 
