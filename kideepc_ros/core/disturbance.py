@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import SimSettings
+from .metrics import trailing_mean
 from .trace import Trace
 
 WINDOW = 1.0
@@ -69,10 +70,6 @@ def _patch(sim: SimSettings) -> tuple[float, float, float, float] | None:
     return (x_min, y_min, x_max, y_max) if x_max > x_min and y_max > y_min else None
 
 
-def _trailing(errors: np.ndarray, width: int) -> np.ndarray:
-    return np.convolve(errors, np.ones(width) / width, mode="full")[: errors.size]
-
-
 def episodes(sim: SimSettings, disturbed: Trace, baseline: Trace,
              sample_time: float) -> list[Episode]:
     """Every push and patch passage during tracking, with its recovery.
@@ -89,8 +86,8 @@ def episodes(sim: SimSettings, disturbed: Trace, baseline: Trace,
     errors, reference_errors = run.errors[:n], twin.errors[:n]
     width = max(1, round(WINDOW / sample_time))
     hold = max(1, round(HOLD / sample_time))
-    undisturbed_error = np.maximum(_trailing(reference_errors, width), reference_errors.mean())
-    good = _trailing(errors, width) <= RATIO * undisturbed_error
+    undisturbed_error = np.maximum(trailing_mean(reference_errors, width), reference_errors.mean())
+    good = trailing_mean(errors, width) <= RATIO * undisturbed_error
     spans: list[tuple[str, int, int]] = []
     push = _push_span(sim)
     if push is not None:

@@ -140,6 +140,11 @@ def verdict(summary: dict[str, Any], baseline_error: float | None = None) -> tup
     return ("WARN" if reasons else "OK"), reasons
 
 
+def trailing_mean(values: np.ndarray, width: int) -> np.ndarray:
+    """The mean of each value and the ``width - 1`` before it (fewer at the start), (n,)."""
+    return np.convolve(values, np.ones(width) / width, mode="full")[: len(values)]
+
+
 def recovery(trace: Trace, change_time: float, window: float = 5.0,
              ratio: float = 2.0) -> dict[str, float]:
     """How a run recovers from a change at tracking time ``change_time`` (s).
@@ -153,7 +158,7 @@ def recovery(trace: Trace, change_time: float, window: float = 5.0,
     time, errors = tracked.time, tracked.errors
     step = float(np.median(np.diff(time))) if len(time) > 1 else 1.0
     width = max(1, round(window / step))
-    trailing = np.convolve(errors, np.ones(width) / width, mode="full")[: len(errors)]
+    trailing = trailing_mean(errors, width)
     before = errors[(time >= change_time - window) & (time < change_time)]
     before_m = float(np.mean(before)) if before.size else float("nan")
     after = time >= change_time + window
