@@ -104,6 +104,7 @@ class HankelBasis:
         self.causal_mask = None if causal_mask is None else np.asarray(causal_mask, bool)
         """Bool (predicted rows, regressor rows): the regressors each predicted row may use
         (None: every one)."""
+        self._causal_groups = [] if self.causal_mask is None else _row_groups(self.causal_mask)
         metric_kernel.warm_up()
 
     # ------------------------------------------------------------------------- data
@@ -361,11 +362,7 @@ class HankelBasis:
         wherever the data is noisy or nonlinear; this one cannot (causal SPC: Sader et al.,
         "Causality-informed data-driven predictive control", 2023)."""
         phi = np.zeros_like(g_xr)
-        groups: dict[bytes, list[int]] = {}
-        for i, row in enumerate(self.causal_mask):
-            groups.setdefault(row.tobytes(), []).append(i)
-        for rows in groups.values():
-            allowed = np.flatnonzero(self.causal_mask[rows[0]])
+        for rows, allowed in self._causal_groups:
             lhs = g_rr[np.ix_(allowed, allowed)] + rho * np.eye(allowed.size)
             rhs = g_xr[np.ix_(rows, allowed)].T
             if prior is not None:
@@ -410,3 +407,11 @@ class HankelBasis:
         """``M^-1 = (B' G B + eps I)^-1`` from scratch (see :data:`METRIC_RIDGE`)."""
         values, vectors = np.linalg.eigh(self.basis.T @ self.gram @ self.basis)
         self.metric_inverse = (vectors / (np.maximum(values, 0.0) + self._ridge)) @ vectors.T
+
+
+def _row_groups(mask: np.ndarray) -> list[tuple[list[int], np.ndarray]]:
+    """The rows of a bool mask grouped by equal rows: (their indices, the columns they allow)."""
+    groups: dict[bytes, list[int]] = {}
+    for i, row in enumerate(mask):
+        groups.setdefault(row.tobytes(), []).append(i)
+    return [(rows, np.flatnonzero(mask[rows[0]])) for rows in groups.values()]
