@@ -36,6 +36,7 @@ from tqdm import tqdm
 from .. import __version__
 from ..core.config import ConfigError, SimSettings, choices
 from ..report.comparison import json_safe
+from ..report.markdown import table as markdown_table
 from .common import HelpFormatter, no_progress, plain, positive_int, write_json
 
 DEFAULT_LEVELS = "0:0,0.002:0.005,0.01:0.01"
@@ -305,21 +306,18 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def markdown(table: list[dict[str, Any]], steps: int, seeds: int) -> str:
     """The sweep as a markdown table."""
+    rows = [[t["plant"], f"{t['period']:g}", t["method"], f"{t['pose_std']:g}",
+             f"{t['twist_std']:g}", f"{t['mean_error_m']:.4f}", f"{t['std_error_m']:.4f}",
+             f"{t['worst_seed_error_m']:.4f}", f"{t['max_error_m']:.4f}",
+             str(t["solver_failures"]), f"{t['mean_abs_du']:.4f}",
+             f"{t['vs_nmpc']:.2f}x" if t["vs_nmpc"] else "–"] for t in table]
     lines = [f"{steps} tracking steps a run, {seeds} noise seeds a level; error on the true "
              "position; 'vs NMPC' = mean error / the true-model NMPC's (nmpc/true) in the "
-             "same cell, where run, else the nominal NMPC's.",
-             "", "| plant | loop [s] | method | pose std [m, rad] | twist std [m/s, rad/s] | "
-             "mean error [m] | spread (std) [m] | worst seed [m] | max error [m] | failures "
-             "| mean abs Δu | vs NMPC |",
-             "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for t in table:
-        ratio = f"{t['vs_nmpc']:.2f}x" if t["vs_nmpc"] else "–"
-        lines.append(f"| {t['plant']} | {t['period']:g} | {t['method']} | "
-                     f"{t['pose_std']:g} | {t['twist_std']:g} | "
-                     f"{t['mean_error_m']:.4f} | {t['std_error_m']:.4f} | "
-                     f"{t['worst_seed_error_m']:.4f} | {t['max_error_m']:.4f} | "
-                     f"{t['solver_failures']} | "
-                     f"{t['mean_abs_du']:.4f} | {ratio} |")
+             "same cell, where run, else the nominal NMPC's.", "",
+             *markdown_table(["plant", "loop [s]", "method", "pose std [m, rad]",
+                              "twist std [m/s, rad/s]", "mean error [m]", "spread (std) [m]",
+                              "worst seed [m]", "max error [m]", "failures", "mean abs Δu",
+                              "vs NMPC"], rows, "lrlrrrrrrrrr")]
     return "\n".join(lines) + "\n"
 
 
@@ -330,20 +328,18 @@ def by_method(table: list[dict[str, Any]], methods: list[str]) -> str:
     for t in table:
         key = (t["plant"], t["period"], t["pose_std"], t["twist_std"])
         cells.setdefault(key, {})[t["method"]] = t
-    lines = ["| plant | loop [s] | noise (pose / twist std) | " + " | ".join(methods) + " |",
-             "|---|---:|---:|" + "---:|" * len(methods)]
-    for (plant, period, pose, twist), row in cells.items():
-        values = []
-        for method in methods:
-            entry = row.get(method)
-            if entry is None:
-                values.append("–")
-                continue
-            failures = entry["solver_failures"]
-            values.append(f"{entry['mean_error_m']:.4f}" + (f" ({failures} f.)" if failures
-                                                             else ""))
-        lines.append(f"| {plant} | {period:g} | {pose:g} / {twist:g} | " + " | ".join(values)
-                     + " |")
+
+    def value(entry: dict[str, Any] | None) -> str:
+        if entry is None:
+            return "–"
+        failures = entry["solver_failures"]
+        return f"{entry['mean_error_m']:.4f}" + (f" ({failures} f.)" if failures else "")
+
+    rows = [[plant, f"{period:g}", f"{pose:g} / {twist:g}",
+             *(value(row.get(method)) for method in methods)]
+            for (plant, period, pose, twist), row in cells.items()]
+    lines = markdown_table(["plant", "loop [s]", "noise (pose / twist std)", *methods], rows,
+                           "lrr" + "r" * len(methods))
     return ("Mean Euclidean error [m] on the true position, per cell; (n f.): solver "
             "failures.\n\n" + "\n".join(lines) + "\n")
 
