@@ -1,6 +1,7 @@
 """Supervisor: every safety rule of a tick, without ROS."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -332,3 +333,22 @@ def test_step_publishes_once_between_deciding_and_closing():
     assert len(seen) == 1 and seen[0][1] == ""  # published before the tick was closed
     np.testing.assert_array_equal(seen[0][0], output.command)
     assert "no odometry yet" in output.message
+
+
+def test_tick_work_is_split_into_wall_and_cpu_time(tracking):
+    supervisor, plant, ticks = tracking
+    now, spent = ticks * TS, []
+
+    def compute(_) -> None:
+        start = time.thread_time()
+        sum(i * i for i in range(200_000))
+        spent.append(1e3 * (time.thread_time() - start))
+
+    supervisor.add_odometry(OdomSample(now, plant.measure(), now))
+    busy = supervisor.step(now, publish=compute)
+    supervisor.add_odometry(OdomSample(now + TS, plant.measure(), now + TS))
+    waiting = supervisor.step(now + TS, publish=lambda _: time.sleep(0.02))
+    for record in (busy.record, waiting.record):  # CPU time never exceeds the wall time
+        assert 0.0 < record.work_cpu_ms <= record.work_ms + 1.0
+    assert busy.record.work_cpu_ms >= spent[0]  # the computation's CPU time is in it
+    assert waiting.record.work_ms >= 20.0 and waiting.record.work_cpu_ms < 15.0  # asleep

@@ -70,9 +70,10 @@ def error_metrics(method: str, positions: np.ndarray, reference: np.ndarray, inp
 def summarize(trace: Trace, steps: int | None = None) -> dict[str, Any]:
     """The ``metrics.json`` record of a run, over its tracking ticks.
 
-    Keys: those of :func:`error_metrics`, plus ``work_ms`` and ``jitter_ms`` (tracking ticks,
-    ms), the counters since start (deadline misses, stamp mismatches, stopped ticks), the tick
-    counts per phase, fallbacks, and the trace's notes and excitation check.
+    Keys: those of :func:`error_metrics`, plus ``work_ms``, ``work_cpu_ms`` and ``jitter_ms``
+    (tracking ticks, ms), the counters since start (deadline misses, stamp mismatches,
+    stopped ticks), the tick counts per phase, fallbacks, and the trace's notes and
+    excitation check.
 
     Args:
         trace: the run.
@@ -91,6 +92,7 @@ def summarize(trace: Trace, steps: int | None = None) -> dict[str, Any]:
     record = error_metrics(trace.method, tracked.positions, tracked.reference[:, :2],
                            tracked.inputs, tracked.failures, tracked.solve_time)
     record["work_ms"] = timing_ms(tracked.work_time)
+    record["work_cpu_ms"] = timing_ms(tracked.work_cpu_time)
     record["jitter_ms"] = timing_ms(tracked.jitter_time)
     record.update({name: trace.counter(name) for name in COUNTERS})
     record.update(ticks=len(trace), resync_ticks=trace.phase_count(Phase.RESYNC),

@@ -77,7 +77,8 @@ class TickOutput:
         result: the controller's step result (plans for the paths), None when stopped.
         notes: (level, text) of everything that deserves a diagnostic.
         level, message: the diagnostic, set when the tick is closed.
-        started: ``time.perf_counter()`` when the tick started (for its work time).
+        started, started_cpu: ``time.perf_counter()`` and ``time.thread_time()`` when the
+            tick started (for its work time, wall and CPU).
     """
 
     command: np.ndarray
@@ -87,6 +88,7 @@ class TickOutput:
     level: Health = Health.OK
     message: str = ""
     started: float = 0.0
+    started_cpu: float = 0.0
 
 
 class Supervisor:
@@ -251,10 +253,11 @@ class Supervisor:
             now: the tick's time (s).
             jitter: how late the tick started against its schedule (s), for the record.
         """
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.thread_time()
         settings = self.settings
         record = TickRecord(stamp=now, method=settings.method, jitter_ms=1e3 * jitter)
-        output = TickOutput(np.zeros(N_INPUT), record, started=started)
+        output = TickOutput(np.zeros(N_INPUT), record, started=started,
+                            started_cpu=started_cpu)
         problem, mismatch = odometry_problem(self._odom, now, record, self.settings,
                                              self.lockstep, self._used_stamp)
         if not problem and self._awaiting_reference:
@@ -326,6 +329,7 @@ class Supervisor:
         self.deadline_misses += late
         self.ticks += 1
         record.work_ms = 1e3 * work
+        record.work_cpu_ms = 1e3 * (time.thread_time() - output.started_cpu)
         record.failures = self.core.failures
         record.consecutive_failures = self.core.consecutive_failures
         record.deadline_misses = self.deadline_misses

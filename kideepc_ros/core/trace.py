@@ -89,7 +89,8 @@ class TickRecord:
         iterations: solver iterations.
         solve_ms: solver wall time (ms).
         qp_ms: of which inside the QP solver (ms; IPOPT: the whole solve).
-        work_ms: whole tick work (ms).
+        work_ms: whole tick work (ms, wall clock: includes time the thread was not running).
+        work_cpu_ms: CPU time the tick's thread spent in that work (ms).
         jitter_ms: tick start minus its scheduled time (ms).
         slack_norm: ||sigma|| of the initial window.
         pe_rank, pe_required: rank of the data window's input Hankel and the full rank.
@@ -123,6 +124,7 @@ class TickRecord:
     solve_ms: float = 0.0
     qp_ms: float = 0.0
     work_ms: float = 0.0
+    work_cpu_ms: float = 0.0
     jitter_ms: float = 0.0
     slack_norm: float = 0.0
     pe_rank: int = 0
@@ -288,6 +290,11 @@ class Trace:
     def work_time(self) -> np.ndarray:
         """Whole tick work (n,) (s)."""
         return self.column("work_ms")[:, 0] * 1e-3
+
+    @property
+    def work_cpu_time(self) -> np.ndarray:
+        """CPU time of the tick's thread in its work (n,) (s)."""
+        return self.column("work_cpu_ms")[:, 0] * 1e-3
 
     @property
     def jitter_time(self) -> np.ndarray:
