@@ -26,6 +26,8 @@ class _Clock:
 class _Node:
     """What RealTimePlant needs of ugv_sim: settings, plant, command, clock, timers."""
 
+    executor = None  # no wait-set executor: AfterReady runs its callback at once
+
     def __init__(self) -> None:
         self.settings = SimSettings()
         self.plant = make_plant(self.settings)
@@ -40,13 +42,7 @@ class _Node:
     def create_timer(self, period, callback):
         return object()
 
-    def create_guard_condition(self, callback):
-        return type("Guard", (), {"trigger": lambda self: callback()})()
-
     def destroy_timer(self, timer) -> None:
-        pass
-
-    def destroy_guard_condition(self, guard) -> None:
         pass
 
     def publish_odom(self, stamp_ns: int) -> None:

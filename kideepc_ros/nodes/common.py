@@ -227,6 +227,46 @@ def lifecycle_state(node: LifecycleNode) -> str:
     return node._state_machine.current_state[1]
 
 
+def _without_message_info(node: Node) -> None:
+    """Give ``node``'s subscription callbacks that take ``(msg, info)`` an empty ``info``
+    (its users fall back to what they do without it, e.g. the receipt time)."""
+    for subscription in node.subscriptions:
+        if subscription._callback_type == subscription.CallbackType.WithMessageInfo:
+            callback = subscription.callback
+            subscription.callback = lambda msg, callback=callback: callback(msg, {})
+
+
+class AfterReady:
+    """Runs ``callback`` after the messages already waiting for ``node`` (a timer's follow-up).
+
+    rclpy's wait-set executors serve a ready timer before the node's ready subscriptions,
+    and a guard condition after them, so the callback goes through a guard condition there.
+    The events executor (``rclpy.experimental``) serves callbacks in arrival order and has
+    no guard conditions: there it runs at once. The guard is made at the first
+    :meth:`trigger`, when the node's executor is known.
+    """
+
+    def __init__(self, node: Node, callback: Callable[[], None]) -> None:
+        self._node = node
+        self._callback = callback
+        self._guard = None
+
+    def trigger(self) -> None:
+        """Run the callback after the ready messages (from a callback of ``node``)."""
+        if not isinstance(self._node.executor, Executor):
+            self._callback()
+            return
+        if self._guard is None:
+            self._guard = self._node.create_guard_condition(self._callback)
+        self._guard.trigger()
+
+    def destroy(self) -> None:
+        """No more calls (its guard condition, if any, is destroyed)."""
+        if self._guard is not None:
+            self._node.destroy_guard_condition(self._guard)
+            self._guard = None
+
+
 def autostart(node: LifecycleNode) -> None:
     """Configure and activate ``node`` now (its ``autostart`` parameter), as a lifecycle
     manager would.
@@ -287,8 +327,13 @@ class NodeHost:
         self.stop.append(signal.Signals(signum).name)
 
     def add(self, node: Node) -> Node:
-        """Spin ``node`` from now on; its start-up objects are frozen out of the collector."""
+        """Spin ``node`` from now on; its start-up objects are frozen out of the collector.
+
+        Under the events executor, which passes no message info (Jazzy), subscription
+        callbacks that take it get an empty one (:func:`_without_message_info`)."""
         freeze_heap()
+        if not isinstance(self.executor, Executor):
+            _without_message_info(node)
         self.executor.add_node(node)
         self.nodes.append(node)
         return node

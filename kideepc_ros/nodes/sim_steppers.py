@@ -34,6 +34,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from ..core.config import SimSettings
 from ..core.plants import HeldCommand, Plant
 from . import messages
+from .common import AfterReady
 
 START_WAIT = 10.0
 """Wall seconds the first step waits for the expected subscribers."""
@@ -70,7 +71,7 @@ class RealTimePlant:
         if self._ran:
             self._plant_ns = self._now_ns()  # the paused time is not simulated
         self._wait_start = time.monotonic()
-        self._guard = self.node.create_guard_condition(self._publish)
+        self._guard = AfterReady(self.node, self._publish)
         self._timer = self.node.create_timer(1.0 / self.node.settings.odom_rate, self._on_timer)
 
     def stop(self) -> None:
@@ -79,7 +80,7 @@ class RealTimePlant:
         self._ran = self._plant_ns is not None
         if self._timer is not None:
             self.node.destroy_timer(self._timer)
-            self.node.destroy_guard_condition(self._guard)
+            self._guard.destroy()
             self._timer = None
 
     def _now_ns(self) -> int:
@@ -114,9 +115,9 @@ class RealTimePlant:
         self.node.command.set(value, acts_ns * 1e-9)
 
     def _on_timer(self) -> None:
-        # Publish after the commands that arrived with this timer (a guard condition is served
-        # after the node's ready subscriptions; rclpy serves timers first): after a stall they
-        # then act from their publication times, not after the odometry integrated past them.
+        # Publish after the commands that arrived with this timer (rclpy's wait-set executors
+        # serve timers first): after a stall they then act from their publication times, not
+        # after the odometry integrated past them.
         self._guard.trigger()
 
     def _publish(self) -> None:

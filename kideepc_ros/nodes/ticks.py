@@ -20,6 +20,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from ..core.config import ControllerSettings
+from .common import AfterReady
 
 SIM_ODOM_WAIT = 1.0
 """Sim clock: wall seconds a tick waits for the odometry of its step before it runs anyway."""
@@ -31,12 +32,12 @@ class WallTicks:
     """A timer of period ``period_ns`` on ``node``'s clock; each tick runs after the messages
     that arrived with it.
 
-    rclpy's executor serves a ready timer before the node's ready subscriptions. After the
-    machine stalled (the timer and odometry both due), the tick would use the odometry from
-    before the stall, already older than ``odom_timeout``, and the robot would stop for a
-    resync. So the timer only notes the tick and triggers a guard condition; guard conditions
-    are served after the subscriptions that were ready with the timer, so the tick then sees
-    the newest odometry. The tick's time is when it runs.
+    rclpy's wait-set executors serve a ready timer before the node's ready subscriptions.
+    After the machine stalled (the timer and odometry both due), the tick would use the
+    odometry from before the stall, already older than ``odom_timeout``, and the robot would
+    stop for a resync. So the timer only notes the tick and runs it after the messages that
+    were ready with it (:class:`~.common.AfterReady`), so the tick sees the newest odometry.
+    The tick's time is when it runs.
     """
 
     def __init__(self, node: Node, period_ns: int, on_tick: OnTick) -> None:
@@ -44,7 +45,7 @@ class WallTicks:
         self._period_ns = period_ns
         self._on_tick = on_tick
         self._due_ns: int | None = None
-        self._guard = node.create_guard_condition(self._run_due)
+        self._guard = AfterReady(node, self._run_due)
         self._timer = node.create_timer(period_ns * 1e-9, self._on_timer)
         self._expected_ns = self._now_ns() + period_ns
 
@@ -52,7 +53,7 @@ class WallTicks:
         """Stop ticking for good (the node deactivates): timer and guard are destroyed."""
         self._due_ns = None
         self._node.destroy_timer(self._timer)
-        self._node.destroy_guard_condition(self._guard)
+        self._guard.destroy()
 
     def _now_ns(self) -> int:
         return self._node.get_clock().now().nanoseconds
