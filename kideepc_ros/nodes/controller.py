@@ -223,12 +223,13 @@ class ControllerNode(LifecycleNode):
 
     def _publish(self, output: TickOutput, tick_ns: int) -> float | None:
         """The tick's command, then its plans; when the command went out (s, ROS time; None
-        in lock-step, where it goes out at the tick's time)."""
-        self.cmd_pub.publish(self._command(output.command, tick_ns))
-        sent = None if self.lockstep else self.get_clock().now().nanoseconds * 1e-9
+        in lock-step, where it goes out at the tick's time). A stamped command carries that
+        time (the tick's in lock-step)."""
+        sent_ns = tick_ns if self.lockstep else self.get_clock().now().nanoseconds
+        self.cmd_pub.publish(self._command(output.command, sent_ns))
         if output.result is not None:
             self._publish_paths(tick_ns, output.result)
-        return sent
+        return None if self.lockstep else sent_ns * 1e-9
 
     def _publish_paths(self, tick_ns: int, result: StepResult) -> None:
         if result.predicted_poses is not None and self.predicted_pub.get_subscription_count():

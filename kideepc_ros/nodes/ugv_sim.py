@@ -17,8 +17,10 @@ import sys
 from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.time import Time
 
 from ..core.config import SimSettings
 from ..core.plants import HeldCommand, make_plant
@@ -110,8 +112,11 @@ class UgvSimNode(LifecycleNode):
                                f"tau_omega={settings.tau_omega} s")
 
     def _on_cmd(self, msg, info: dict) -> None:
-        published = (info.get("source_timestamp") if self.settings.command_timing == "published"
-                     else None)
+        published = None
+        if self.settings.command_timing == "published":
+            published = info.get("source_timestamp")
+            if published is None and isinstance(msg, TwistStamped):  # no message info given
+                published = Time.from_msg(msg.header.stamp).nanoseconds
         self.stepper.on_command(self.plant.clip(messages.twist_command(msg)), published)
 
     def publish_odom(self, stamp_ns: int) -> None:
