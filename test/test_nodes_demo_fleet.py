@@ -101,3 +101,10 @@ def test_fleet_sim_clock_demo_is_recorded_analysed_and_repeatable(tmp_path: Path
         assert fleet["ticks"] == live["ticks"] and fleet["stamp_mismatches"] == 0
         assert _figures(fleet["metrics"]) == _figures(live["metrics"]), namespace
     assert bag_topics(tmp_path / "second" / "bag")["/robot2/odom"][1] > 0
+    assert again["executor"] == "events"
+
+    # The wait-set executor: the same figures too.
+    third = _demo(tmp_path / "third", "--composition", "fleet", "--executor", "waitset")
+    assert third["completed"] and third["executor"] == "waitset"
+    for namespace, live in robots.items():
+        assert _figures(third["robots"][namespace]["metrics"]) == _figures(live["metrics"])

@@ -22,6 +22,8 @@ def test_command_line_round_trips() -> None:
              ("ugv_sim", ["-r", "__ns:=/robot1", "-p", "plant:=delay"]), ("controller", [])]
     parsed = fleet.parse(fleet.command_args(nodes, diagnostics_subscribers=2, threads=3))
     assert parsed.diagnostics_subscribers == 2 and parsed.threads == 3
+    assert parsed.executor == "waitset"
+    assert fleet.parse(fleet.command_args(nodes, executor="events")).executor == "events"
     assert [(n.name, list(n.ros_args)) for n in parsed.nodes] == nodes
     command = processes.fleet_command(nodes)
     assert command[:3] == [sys.executable, "-m", "kideepc_ros.nodes.fleet"]
@@ -35,6 +37,9 @@ def test_command_line_round_trips() -> None:
     (["--threads", "0", "--node", "controller"], "--threads must be >= 1"),
     (["--threads", "two", "--node", "controller"], "--threads"),
     (["--bogus", "--node", "controller"], "unrecognised arguments --bogus"),
+    (["--executor", "fast", "--node", "controller"], "--executor"),
+    (["--executor", "events", "--threads", "2", "--node", "controller"],
+     "--executor events runs one thread"),
 ])
 def test_bad_command_lines_are_refused(argv: list[str], message: str) -> None:
     with pytest.raises(ConfigError, match=message):
@@ -56,3 +61,5 @@ def test_fleet_processes_are_named_and_bounded(capsys: pytest.CaptureFixture[str
         fleet_names(2, 3)
     assert main(["demo", "--robots", "4", "--fleets", "2", "--duration", "9"]) == 2
     assert "--fleets needs --composition fleet" in capsys.readouterr().err
+    assert main(["demo", "--robots", "2", "--executor", "events", "--duration", "9"]) == 2
+    assert "--executor needs --composition fleet" in capsys.readouterr().err

@@ -106,6 +106,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--fleets", type=positive_int, default=1, metavar="N",
                         help="with --composition fleet: N fleet processes, robot i in fleet "
                         "1 + (i - 1) mod N (e.g. one a core); at most --robots")
+    parser.add_argument("--executor", choices=("events", "waitset"),
+                        help="with --composition fleet: the fleet processes' executor: rclpy's "
+                        "events executor (rclpy.experimental: callbacks in arrival order, no "
+                        "wait set rebuilt a callback; the default) or its single-threaded "
+                        "wait-set one")
     parser.add_argument("--view", action="store_true",
                         help="serve a live Foxglove view of the run beside it (kideepc view; "
                         "robot 1 of --robots)")
@@ -148,6 +153,8 @@ def run(args: argparse.Namespace) -> int:
         fleet_names(robots, args.fleets)  # checked before anything is created
     elif getattr(args, "fleets", 1) > 1:
         raise ConfigError("--fleets needs --composition fleet")
+    elif getattr(args, "executor", None) is not None:
+        raise ConfigError("--executor needs --composition fleet")
     out = empty_directory(args.out or Path(time.strftime("runs/demo-%Y%m%d-%H%M%S")))
     (out / "logs").mkdir(parents=True, exist_ok=True)
     commands = child_commands(args, settings, out)

@@ -60,7 +60,8 @@ def child_commands(args: argparse.Namespace, settings: ControllerSettings,
     fleets = fleet_names(len(robots), getattr(args, "fleets", 1)) if hosted else []
     for index, name in enumerate(fleets):  # each starts its sims once observed
         commands[name] = processes.fleet_command(
-            [node for robot in hosted[index::len(fleets)] for node in robot], 1 + int(record))
+            [node for robot in hosted[index::len(fleets)] for node in robot], 1 + int(record),
+            executor=fleet_executor(args))
     if record:
         recorder = ["-p", f"output:={(out / 'bag').resolve()}"]
         if robots != [""]:  # every robot's topics (the run's own are /odom, ...: one robot's)
@@ -73,6 +74,14 @@ def child_commands(args: argparse.Namespace, settings: ControllerSettings,
             "sim_clock", ["-p", f"clocks:={_yaml_list(clocks)}",
                           "-p", f"subscribers:={len(robots) + int(record)}"])
     return commands
+
+
+def fleet_executor(args: argparse.Namespace) -> str | None:
+    """The executor of the fleet processes (``--executor``, default ``events``); None
+    without ``--composition fleet``."""
+    if getattr(args, "composition", "processes") != "fleet":
+        return None
+    return getattr(args, "executor", None) or "events"
 
 
 def fleet_names(robots: int, fleets: int) -> list[str]:
@@ -93,6 +102,11 @@ def _robot_nodes(args: argparse.Namespace, settings: ControllerSettings, namespa
     controller = [*remap, *_params_file(args, "controller"), "-p", f"method:={settings.method}",
                   "-p", f"clock_mode:={args.clock}"]
     sim = [*remap, *_params_file(args, "ugv_sim"), "-p", f"clock_mode:={args.clock}"]
+    if fleet_executor(args) == "events":
+        # The events executor gives callbacks no message info (no publication time): the
+        # commands carry it in their stamp instead.
+        controller += ["-p", "stamped_commands:=true"]
+        sim += ["-p", "stamped_commands:=true"]
     if getattr(args, "plant", None):
         sim += ["-p", f"plant:={args.plant}"]
     if args.clock == "sim":

@@ -17,7 +17,7 @@ from ..core.params import load_sim_settings
 from ..core.trace import TickRecord, Trace
 from ..launch import resources
 from ..report.markdown import table
-from .demo_commands import namespaces, sim_config
+from .demo_commands import fleet_executor, namespaces, sim_config
 
 
 def add_process_facts(report: dict[str, Any], args: argparse.Namespace,
@@ -26,6 +26,7 @@ def add_process_facts(report: dict[str, Any], args: argparse.Namespace,
     report["composition"] = getattr(args, "composition", "processes")
     report["fleet_processes"] = (getattr(args, "fleets", 1)
                                  if report["composition"] == "fleet" else 0)
+    report["executor"] = fleet_executor(args)
     report["resources"] = outcome.get("resources")
     if report["resources"]:
         report["scheduling"] = report["resources"]["scheduling"]
@@ -37,6 +38,8 @@ def process_facts_text(report: dict[str, Any]) -> str:
     count = report.get("fleet_processes", 0)
     where = ("one process per node" if report["composition"] == "processes" else
              "one fleet process" if count == 1 else f"{count} fleet processes")
+    if report.get("executor"):
+        where += f" ({report['executor']} executor)"
     return f"\n{where}: {resources.text(facts)}" if facts else f"\n{where}"
 
 

@@ -43,13 +43,13 @@ def node_command(name: str, ros_args: list[str] | None = None) -> list[str]:
 
 
 def fleet_command(nodes: list[tuple[str, list[str]]], diagnostics_subscribers: int = 0,
-                  threads: int = 1) -> list[str]:
+                  threads: int = 1, executor: str = "waitset") -> list[str]:
     """Command line of one process hosting ``nodes`` ((name, ros_args) pairs, what
     :func:`node_command` would give each; :mod:`kideepc_ros.nodes.fleet`)."""
     from ..nodes.fleet import command_args  # rclpy: only where a fleet is started
 
     return [sys.executable, "-m", NODE_MODULES["fleet"],
-            *command_args(nodes, diagnostics_subscribers, threads)]
+            *command_args(nodes, diagnostics_subscribers, threads, executor)]
 
 
 def start(command: list[str], env: dict[str, str], log_path: Path | None = None,

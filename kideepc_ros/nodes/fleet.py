@@ -35,6 +35,7 @@ import sys
 from collections.abc import Callable
 
 from rclpy.executors import Executor, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from ..core.config import ConfigError
@@ -42,6 +43,8 @@ from .common import NodeHost, check_params_files, host_nodes
 from .controller import ControllerNode
 from .ugv_sim import UgvSimNode
 
+EXECUTORS = ("waitset", "events")
+"""``--executor``: rclpy's wait-set executors or its (experimental) events executor."""
 NODES: dict[str, type[Node]] = {"controller": ControllerNode, "ugv_sim": UgvSimNode}
 """The nodes a fleet process hosts, by name."""
 SUBSCRIBER_WAIT = 10.0
@@ -63,13 +66,15 @@ class FleetArgs:
     diagnostics_subscribers: int
     threads: int
     nodes: tuple[NodeSpec, ...]
+    executor: str = "waitset"
 
 
 def command_args(nodes: list[tuple[str, list[str]]], diagnostics_subscribers: int = 0,
-                 threads: int = 1) -> list[str]:
+                 threads: int = 1, executor: str = "waitset") -> list[str]:
     """The arguments of a fleet process hosting ``nodes`` ((name, ros_args) pairs, the
     ``-r``/``-p``/``--params-file`` tokens a node's own process would get)."""
-    out = ["--diagnostics-subscribers", str(diagnostics_subscribers), "--threads", str(threads)]
+    out = ["--diagnostics-subscribers", str(diagnostics_subscribers), "--threads", str(threads),
+           "--executor", executor]
     for name, ros_args in nodes:
         out += ["--node", name, "--ros-args", *ros_args]
     return out
@@ -94,6 +99,7 @@ def parse(argv: list[str]) -> FleetArgs:
     parser = argparse.ArgumentParser(prog="fleet", add_help=False, exit_on_error=False)
     parser.add_argument("--diagnostics-subscribers", type=_non_negative, default=0)
     parser.add_argument("--threads", type=_non_negative, default=1)
+    parser.add_argument("--executor", choices=EXECUTORS, default="waitset")
     try:
         options, unknown = parser.parse_known_args(argv[:first])
     except argparse.ArgumentError as error:
@@ -115,7 +121,10 @@ def parse(argv: list[str]) -> FleetArgs:
         section = []
     if not nodes:
         raise ConfigError("fleet: no node given (--node controller|ugv_sim --ros-args ...)")
-    return FleetArgs(options.diagnostics_subscribers, options.threads, tuple(nodes))
+    if options.executor == "events" and options.threads != 1:
+        raise ConfigError("fleet: --executor events runs one thread (--threads 1)")
+    return FleetArgs(options.diagnostics_subscribers, options.threads, tuple(nodes),
+                     options.executor)
 
 
 def _node_spec(section: list[str]) -> NodeSpec:
@@ -164,9 +173,13 @@ def populate(fleet: FleetArgs) -> Callable[[NodeHost], None]:
     return create
 
 
-def _executor(threads: int) -> Callable[[], Executor]:
-    """One thread: rclpy's single-threaded executor; more: a multi-threaded one (each node's
-    callbacks stay mutually exclusive: its default callback group)."""
+def _executor(threads: int, kind: str = "waitset") -> Callable[[], Executor]:
+    """``events``: rclpy's events executor (one thread, callbacks in arrival order, no
+    wait set rebuilt per callback); one thread: rclpy's single-threaded executor; more: a
+    multi-threaded one (each node's callbacks stay mutually exclusive: its default callback
+    group)."""
+    if kind == "events":
+        return EventsExecutor
     if threads == 1:
         return SingleThreadedExecutor
     return lambda: MultiThreadedExecutor(num_threads=threads)
@@ -182,7 +195,7 @@ def run(argv: list[str]) -> int:
     except ConfigError as error:
         print(f"[ERROR] invalid configuration: {error}", file=sys.stderr, flush=True)
         return 2
-    return host_nodes([argv[0]], populate(fleet), _executor(fleet.threads))
+    return host_nodes([argv[0]], populate(fleet), _executor(fleet.threads, fleet.executor))
 
 
 def main(args: list[str] | None = None) -> None:
