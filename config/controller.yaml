@@ -46,6 +46,8 @@ controller:
     r_weights: [1.0, 1.0]
     # regularisation of alpha. [double] unit: -; > 0.0
     lambda_alpha: 1.0e-6
+    # reduced KiDeePC, regression basis: gain a tick of the estimate of a persistent input disturbance that makes the data model offset-free (0: none). [double] unit: -; >= 0.0, <= 1.0
+    disturbance_gain: 0.5
     # penalty of the slack sigma (ours; the paper's 1e6 makes the initial window fit measurement noise exactly). [double] unit: -; > 0.0
     lambda_sigma: 30.0
     # lower input bound (u_v, u_omega). [double[]] unit: -

@@ -25,17 +25,22 @@ def test_value_gradient_and_hessians_match_casadi(rule, initial_velocity):
     rng = np.random.default_rng(3)
     basis = 0.1 * rng.standard_normal((2 * horizon, rank))
     velocities = basis @ rng.standard_normal(rank)
+    # The tail of p_nl: what the input-disturbance estimate adds to x_dyn,1..N-1; the
+    # numpy residual gets it added to the velocities instead (as the RTI solver does).
+    offset = 0.05 * rng.standard_normal(2 * (horizon - 1))
     parameters = np.concatenate([[0.3, 0.1], [1.0, 2.0, 0.7],
-                                 rng.standard_normal(3 * horizon)])
+                                 rng.standard_normal(3 * horizon), offset])
+    assert parameters.size == symbolic.size1_in(1)
     value, jacobian, hessian = (np.asarray(v) for v in reference(velocities, parameters))
     jacobian_z = jacobian @ basis
 
     pose = PoseResidual(horizon, settings.sample_time, kinematics_rule(settings),
                         np.sqrt(settings.q_weights), initial_velocity == "fitted")
     pose.use_basis(basis)
-    residual, gradient = pose.evaluate(velocities, parameters)
+    shifted = velocities + np.concatenate([[0.0, 0.0], offset])
+    residual, gradient = pose.evaluate(shifted, parameters)
     np.testing.assert_allclose(residual, value.ravel(), atol=1e-12)
-    np.testing.assert_allclose(pose.value(velocities, parameters), value.ravel(), atol=1e-12)
+    np.testing.assert_allclose(pose.value(shifted, parameters), value.ravel(), atol=1e-12)
     np.testing.assert_allclose(gradient, jacobian_z.T @ value.ravel(), atol=1e-11)
     np.testing.assert_allclose(pose.hessian(curvature=False), jacobian_z.T @ jacobian_z,
                                atol=1e-11)

@@ -111,6 +111,10 @@ class ControllerSettings:
     r_weights: list[float] = _spec([1.0, 1.0], "-", "diag(R) on (u_v, u_omega)", low=0.0, length=2,
                             low_open=True)
     lambda_alpha: float = _spec(1.0e-6, "-", "regularisation of alpha", low=0.0, low_open=True)
+    disturbance_gain: float = _spec(0.5, "-", "reduced KiDeePC, regression basis: gain a "
+                                    "tick of the estimate of a persistent input disturbance "
+                                    "that makes the data model offset-free (0: none)",
+                                    low=0.0, high=1.0)
     lambda_sigma: float = _spec(30.0, "-", "penalty of the slack sigma (ours; the paper's "
                                 "1e6 makes the initial window fit measurement noise exactly)",
                                 low=0.0, low_open=True)

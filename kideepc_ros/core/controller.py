@@ -55,6 +55,8 @@ class StepResult:
         predicted_poses: planned poses k = 0..N (N + 1, 3), or None.
         reference_window: x_kin^ref for k = 1..N (N, 3), or None.
         tracking_step: index of this step since tracking started (-1 before).
+        input_disturbance: the estimate of a persistent input disturbance (2,) the
+            prediction used (offset-free KiDeePC), or None.
     """
 
     u: np.ndarray
@@ -72,6 +74,7 @@ class StepResult:
     predicted_poses: np.ndarray | None = None
     reference_window: np.ndarray | None = None
     tracking_step: int = -1
+    input_disturbance: np.ndarray | None = None
 
 
 def _heading_near(state: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -99,6 +102,8 @@ class RecedingHorizonController:
                                    settings.max_iterations, settings.max_solve_time,
                                    settings.rti_hessian)
         self._plan_function = BufferedFunction(self.problem.plan.expand())
+        lifted = self.problem.lifted
+        self._disturbance = lifted.disturbance if lifted is not None else None
         self.build_time = time.perf_counter() - start
         """Wall time to build the problem and solver (s), paid once."""
         order = pe_order(settings)
@@ -196,6 +201,8 @@ class RecedingHorizonController:
         self._pending = None
         self._filled = []
         self._resync_needed = self.settings.t_ini + 1
+        if self._disturbance is not None:
+            self._disturbance.forget()
 
     def unwrap(self, state: np.ndarray) -> np.ndarray:
         """The state with its heading unwrapped against the previous measurement."""
@@ -366,6 +373,9 @@ class RecedingHorizonController:
                         np.concatenate((self.recent.states, state[None])), reference_window,
                         self.columns)
         iterations = settings.gn_iterations if self._solved_once else settings.warmup_iterations
+        disturbance = self._disturbance
+        if disturbance is not None and self.problem.lifted.basis.phi is not None:
+            disturbance.correct(state[N_KIN:], self.problem.lifted.basis.phi)
         solution = self.solver.solve(self._w, data, iterations)
         plan = self._evaluate_plan(solution.w, solution.parameters) if solution.success else None
         solution, plan = self._settle(solution, plan, data)
@@ -374,6 +384,15 @@ class RecedingHorizonController:
                             qp_time=solution.qp_time,
                             reference_pose=references[0],
                             reference_window=reference_window, tracking_step=self.tracking_step)
+        if disturbance is not None:
+            phi = self.problem.lifted.basis.phi
+            if solution.success and phi is not None:
+                disturbance.predict(phi, np.concatenate([
+                    data.past_inputs.ravel(), plan[0].T.ravel(),
+                    data.past_states[:, N_KIN:].ravel(), [1.0]]))
+            else:
+                disturbance.forget()
+            result.input_disturbance = disturbance.estimate.copy()
         if solution.success:
             u_plan, poses, slack = plan
             self._plan, self._plan_age = u_plan, 0

@@ -306,6 +306,13 @@ class HankelBasis:
         self._set_basis(vectors[:, order], values[order])
         return True
 
+    @property
+    def phi(self) -> np.ndarray | None:
+        """The regression's map (predicted rows x regressor rows; predicted rows: those not
+        in :attr:`regressor_rows`, in order), None before the first fit or without
+        regressors."""
+        return self._phi
+
     def _set_regression_basis(self, prior: bool = False) -> None:
         """The graph of the ridge least-squares predictor as the basis (``regressor_rows``).
 

@@ -83,6 +83,7 @@ from .buffered_function import BufferedFunction
 from .config import ControllerSettings
 from .data import ColumnWindow
 from .hankel_basis import HankelBasis
+from .input_disturbance import InputDisturbance
 from .model import N_INPUT, N_KIN
 from .plants.analytic import Drive
 from .pose_residual import PoseResidual
@@ -236,6 +237,10 @@ class ReducedStructure:
             None.
         g_plan: the plan of g (inputs, velocities, poses, slack norm), buffered; set by
             the builder (:mod:`~kideepc_ros.core.problems_reduced`).
+        disturbance: the input-disturbance estimate whose effect on the predicted rows
+            (the last rows of ``nl_rows`` and of ``con_rows``, the tail of ``p_nl``)
+            :meth:`prepare` adds (:mod:`~kideepc_ros.core.input_disturbance`), or None.
+        nl_offset: what that adds to ``g[nl_rows]`` this step (None without it).
     """
 
     basis: HankelBasis
@@ -254,6 +259,8 @@ class ReducedStructure:
     _p: np.ndarray | None = None
     _p_version: int = -1
     g_plan: BufferedFunction | None = None
+    disturbance: InputDisturbance | None = None
+    nl_offset: np.ndarray | None = None
 
     def prepare(self, data: StepData, warm: np.ndarray | None = None) -> np.ndarray | None:
         """Follow the data window and fill this step's values.
@@ -267,6 +274,13 @@ class ReducedStructure:
         else:
             _, warm = self.basis.update(data.hankel_inputs, data.hankel_states, None, warm)
         self.p_nl, self.lin_offset, self.con_offset = self.fill(data)
+        phi = self.basis.phi
+        if self.disturbance is not None and phi is not None:
+            offsets = self.disturbance.offsets(phi)
+            self.p_nl[-offsets.size:] = offsets
+            self.con_offset[-offsets.size:] -= offsets
+            self.nl_offset = np.concatenate([np.zeros(self.nl_rows.size - offsets.size),
+                                             offsets])
         return warm
 
     def assemble(self) -> np.ndarray:

@@ -14,6 +14,7 @@ from .buffered_function import BufferedFunction
 from .config import ControllerSettings
 from .dimensions import kinematics_rule, reduced_rank
 from .hankel_basis import HankelBasis
+from .input_disturbance import InputDisturbance
 from .model import N_DYN, N_INPUT, N_KIN, N_STATE, rollout_kinematics
 from .pose_residual import PoseResidual
 from .problems import Problem, ReducedStructure, StepData, cost_weights, hankel_bounds
@@ -76,11 +77,14 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
     fitted = settings.initial_velocity == "fitted"
     nl_rows = np.concatenate([x_now, x_future])
     xf = ca.SX.sym("x_k", nl_rows.size)
-    p_nl = ca.SX.sym("p_nl", N_DYN + N_KIN + N_KIN * horizon)
+    # p_nl: x_dyn,0, the pose at k = 0, the reference k = 1..N, and what the input-
+    # disturbance estimate adds to x_dyn,1..N-1 (input_disturbance; zero without it).
+    offset_at = N_DYN + N_KIN + N_KIN * horizon
+    p_nl = ca.SX.sym("p_nl", offset_at + x_future.size)
     x_dyn0 = xf[:N_DYN] if fitted else p_nl[:N_DYN]
     pose0 = p_nl[N_DYN:N_DYN + N_KIN]
-    ref = ca.reshape(p_nl[N_DYN + N_KIN:], N_KIN, horizon)
-    x_dyn = ca.horzcat(x_dyn0, ca.reshape(xf[N_DYN:], N_DYN, horizon - 1))
+    ref = ca.reshape(p_nl[N_DYN + N_KIN:offset_at], N_KIN, horizon)
+    x_dyn = ca.horzcat(x_dyn0, ca.reshape(xf[N_DYN:] + p_nl[offset_at:], N_DYN, horizon - 1))
     poses = rollout_kinematics(pose0, x_dyn, settings.sample_time, kinematics_rule(settings))
     r_nl = ca.vec(ca.diag(sqrt_q) @ (poses - ref))
     nl = ca.Function("pose_residual", [xf, p_nl], [r_nl])
@@ -94,9 +98,12 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
     lbg, ubg = hankel_bounds(settings)
     zeros_lin, zeros_con = np.zeros(u_future.size), np.zeros(u_future.size + x_future.size)
 
+    no_offset = np.zeros(x_future.size)
+
     def fill(data: StepData):
         measured = data.past_states[-1]
-        return (np.concatenate([measured[N_KIN:], measured[:N_KIN], data.reference.ravel()]),
+        return (np.concatenate([measured[N_KIN:], measured[:N_KIN], data.reference.ravel(),
+                                no_offset]),
                 np.concatenate([zeros_lin, data.past_states[:, N_KIN:].ravel()]),
                 np.concatenate([data.past_inputs.ravel(), [1.0], zeros_con]))
 
@@ -119,11 +126,18 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
     basis.min_rank = min(rank, 2 * window + N_DYN + 1)  # the order is at least x_dyn's
     structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl, nl_rows,
                                  lin_rows, lin_weights, con_rows, fill, pose)
+    if regressors is not None and settings.disturbance_gain > 0.0:
+        # The regression predicts exactly the rows that are not regressors: x_future.
+        assert np.array_equal(np.setdiff1d(np.arange(n_rows), regressors), x_future)
+        structure.disturbance = InputDisturbance(
+            settings.disturbance_gain, 0.5 * (np.array(settings.u_max) - settings.u_min),
+            N_INPUT * window)
 
     def plan_outputs(g, p_nl_sym, p_lin):
         x_dyn_now = g[x_now.tolist()] if fitted else p_nl_sym[:N_DYN]
-        x_dyn_plan = ca.horzcat(x_dyn_now,
-                                ca.reshape(g[x_future.tolist()], N_DYN, horizon - 1))
+        x_dyn_plan = ca.horzcat(x_dyn_now, ca.reshape(g[x_future.tolist()]
+                                                      + p_nl_sym[offset_at:],
+                                                      N_DYN, horizon - 1))
         pose0_sym = p_nl_sym[N_DYN:N_DYN + N_KIN]
         poses_plan = rollout_kinematics(pose0_sym, x_dyn_plan, settings.sample_time,
                                         kinematics_rule(settings))

@@ -147,6 +147,8 @@ class ReducedRtiSolver:
             if pose is not None:
                 exact = self.exact_hessian
                 np.matmul(self._b_nl, w, out=self._x)
+                if lifted.nl_offset is not None:
+                    self._x += lifted.nl_offset
                 r_nl, kinematic_gradient = pose.evaluate(self._x, lifted.p_nl)
                 gradient += kinematic_gradient
                 hessian = pose.hessian(curvature=exact, plus=base)
@@ -211,7 +213,10 @@ class ReducedRtiSolver:
         for _ in range(self.LINE_SEARCH_HALVINGS + 1):
             trial = w + step
             trial_lin = self._b_lin @ trial - self._scaled_offset
-            trial_nl = self._pose.value(self._b_nl @ trial, lifted.p_nl)
+            trial_x = self._b_nl @ trial
+            if lifted.nl_offset is not None:
+                trial_x += lifted.nl_offset
+            trial_nl = self._pose.value(trial_x, lifted.p_nl)
             trial_con = self._b_con @ trial - lifted.con_offset
             if self._merit(trial, trial_lin, regulariser, trial_con, trial_nl) <= before:
                 return step

@@ -93,6 +93,8 @@ class TickRecord:
         work_cpu_ms: CPU time the tick's thread spent in that work (ms).
         jitter_ms: tick start minus its scheduled time (ms).
         slack_norm: ||sigma|| of the initial window.
+        disturbance_v, disturbance_omega: the estimated persistent input disturbance
+            (offset-free KiDeePC; 0 without it).
         pe_rank, pe_required: rank of the data window's input Hankel and the full rank.
         failures, consecutive_failures, deadline_misses, stamp_mismatches, stale_odom,
             off_grid, skipped_ticks: counters since start (off_grid: ticks whose sample was
@@ -127,6 +129,8 @@ class TickRecord:
     work_cpu_ms: float = 0.0
     jitter_ms: float = 0.0
     slack_norm: float = 0.0
+    disturbance_v: float = 0.0
+    disturbance_omega: float = 0.0
     pe_rank: int = 0
     pe_required: int = 0
     failures: int = 0

@@ -1,0 +1,60 @@
+"""Offset-free KiDeePC (:mod:`kideepc_ros.core.input_disturbance`): the estimate converges to
+the input offset that explains a gain error, is bounded, and closes the steady offset of
+the learnt model on drives whose gains change with the operating point."""
+
+import numpy as np
+import pytest
+
+from kideepc_ros.core.experiment import run_closed_loop
+from kideepc_ros.core.input_disturbance import InputDisturbance
+from kideepc_ros.core.metrics import summarize
+from kideepc_ros.core.params import load_controller_settings, load_sim_settings
+
+A, B = 0.75, 0.25
+"""First-order velocity model per channel: x_1 = a x_0 + b u_0 (the paper's lag, Ts / tau)."""
+
+
+def _phi() -> np.ndarray:
+    """A regression map with 1 input sample, 1 state sample and the affine 1 as regressors
+    (r = [u_v, u_w, v_0, w_0, 1]) predicting (v_1, w_1)."""
+    return np.array([[B, 0.0, A, 0.0, 0.0],
+                     [0.0, B, 0.0, A, 0.0]])
+
+
+def test_the_estimate_explains_a_gain_error_and_the_prediction_becomes_exact():
+    phi, gain = _phi(), np.array([0.8, 0.6])  # the plant reaches 0.8 u_v and 0.6 u_w
+    estimate = InputDisturbance(0.5, np.array([1.0, 1.0]), input_regressors=2)
+    state, u = np.zeros(2), np.array([0.5, 0.4])
+    for _ in range(60):
+        estimate.predict(phi, np.concatenate([u, state, [1.0]]))
+        predicted = estimate._prediction.copy()
+        state = A * state + B * gain * u
+        estimate.correct(state, phi)
+    np.testing.assert_allclose(estimate.estimate, (gain - 1.0) * u, atol=1e-6)
+    np.testing.assert_allclose(predicted, state, atol=1e-6)  # no error left
+    np.testing.assert_allclose(estimate.offsets(phi), B * (gain - 1.0) * u, atol=1e-6)
+
+
+def test_the_estimate_is_clipped_and_a_gap_leaves_it_alone():
+    phi = _phi()
+    estimate = InputDisturbance(1.0, np.array([0.1, 0.2]), input_regressors=2)
+    estimate.predict(phi, np.array([0.0, 0.0, 0.0, 0.0, 1.0]))
+    estimate.correct(np.array([5.0, -5.0]), phi)  # a wild error
+    np.testing.assert_allclose(estimate.estimate, [0.1, -0.2])
+    estimate.correct(np.array([0.0, 0.0]), phi)  # no prediction pending: nothing to learn
+    estimate.predict(phi, np.zeros(5))
+    estimate.forget()
+    estimate.correct(np.array([-5.0, 5.0]), phi)
+    np.testing.assert_allclose(estimate.estimate, [0.1, -0.2])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant", ("deadband_drag", "slip"))
+def test_offset_free_kideepc_closes_the_learnt_models_offset(plant):
+    sim = load_sim_settings(overrides={"plant": plant})
+    runs = {gain: summarize(run_closed_loop(
+        load_controller_settings(overrides={"disturbance_gain": gain}), sim, 800))
+        for gain in (0.0, 0.5)}
+    assert runs[0.5]["solver_failures"] == 0
+    assert runs[0.5]["mean_error_m"] < 0.7 * runs[0.0]["mean_error_m"], runs
+    assert runs[0.5]["max_error_m"] < 5.0 * runs[0.5]["mean_error_m"]
