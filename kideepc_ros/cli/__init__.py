@@ -27,6 +27,7 @@ SUBCOMMANDS = {
     "watch": "check a running controller's tracking from its odometry, as an independent "
              "subscriber",
     "view": "live view of a running controller in Foxglove (WebSocket protocol)",
+    "results": "measure and write the tables of docs/results.md from the runs' files",
 }
 """Subcommand -> one-line help (shown without importing the subcommand)."""
 
