@@ -43,7 +43,7 @@ def test_experiment_follows_timed_waypoints(tmp_path):
     np.savetxt(csv, rows, delimiter=",", header="t,x,y")
     out = tmp_path / "wp"
     assert main(["experiment", "--method", "kideepc", "--steps", "80", "--reference", str(csv),
-                 "--out", str(out), "--no-progress"]) == 0
+                 "--out", str(out), "--no-progress", "--no-figures"]) == 0
     log = np.load(out / "kideepc" / "log.npz")
     # Waypoints are in the odom frame: not re-anchored at the robot.
     np.testing.assert_allclose(log["reference"][0, :2], [0.0, 0.0], atol=1e-9)
@@ -88,7 +88,8 @@ def test_bench_reports_every_pair_and_ratio(tmp_path):
 def test_experiment_plant_change_reports_the_recovery(tmp_path):
     out = tmp_path / "change"
     assert main(["experiment", "--method", "nmpc", "--steps", "400", "--plant-change",
-                 "10:0.6:0.4", "--out", str(out), "--no-progress"]) == 0
+                 "10:0.6:0.4", "--out", str(out), "--no-progress", "--no-figures"]) == 0
+    assert sorted(p.name for p in (out / "nmpc").iterdir()) == ["log.npz", "metrics.json"]
     change = json.loads((out / "nmpc" / "metrics.json").read_text())["plant_change"]
     assert change["tau_v"] == 0.6 and change["change_time_s"] == 10.0
     assert 0.0 < change["before_m"] < 0.01
@@ -98,7 +99,7 @@ def test_experiment_plant_change_reports_the_recovery(tmp_path):
 def test_experiment_replays_the_wall_clock_loop(tmp_path):
     out = tmp_path / "wall"
     assert main(["experiment", "--method", "kideepc", "--steps", "300", "--timing", "loaded",
-                 "--out", str(out), "--no-progress"]) == 0
+                 "--out", str(out), "--no-progress", "--no-figures"]) == 0
     metrics = json.loads((out / "kideepc" / "metrics.json").read_text())
     assert metrics["steps"] == 300 and metrics["solver_failures"] == 0
     assert metrics["mean_error_m"] < 0.006

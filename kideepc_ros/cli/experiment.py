@@ -1,8 +1,8 @@
 """``kideepc experiment``: the paper's simulation study offline (no ROS).
 
 Runs the closed loop for each method, writes ``DIR/<method>/metrics.json``, the per-step log
-(``log.npz``) and the paper's Fig. 1 / Fig. 2, and with several methods a comparison table
-``DIR/comparison.md`` (and ``.json``) next to the paper's figures.
+(``log.npz``) and the paper's Fig. 1 / Fig. 2 (not with ``--no-figures``), and with several
+methods a comparison table ``DIR/comparison.md`` (and ``.json``) next to the paper's figures.
 """
 
 from __future__ import annotations
@@ -90,6 +90,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "with two CPU-bound processes (ticks up to 80 ms late ~once a "
                         "second, skipped ticks, late odometry), seeded by --seed "
                         "(default: the lock-stepped loop of the paper)")
+    parser.add_argument("--no-figures", action="store_true",
+                        help="write metrics.json, log.npz and the comparison only, no Fig. 1 / "
+                        "Fig. 2 (drawing them is most of a short run's time)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -175,7 +178,7 @@ def _bounds(settings: ControllerSettings) -> dict[str, list[float]]:
 
 
 def _save_run(directory: Path, method: str, trace: Trace, metrics: dict,
-              settings: ControllerSettings) -> None:
+              settings: ControllerSettings, figures: bool = True) -> None:
     directory.mkdir(parents=True, exist_ok=True)
     write_json(directory / "metrics.json", metrics)
     tracked = trace.tracking()
@@ -184,6 +187,8 @@ def _save_run(directory: Path, method: str, trace: Trace, metrics: dict,
                         reference=tracked.reference, inputs=tracked.inputs,
                         success=~tracked.failures, solve_time=tracked.solve_time,
                         work_time=tracked.work_time, collection_inputs=collection.inputs)
+    if not figures:
+        return
     plots.fig1_tracking(directory / "fig1_tracking.png", {method: tracked},
                         title=f"Tracking performance ({method})")
     plots.fig2_inputs(directory / "fig2_inputs.png", {method: tracked},
@@ -245,7 +250,8 @@ def run(args: argparse.Namespace) -> int:
                 plant, trace, baseline, settings[method].sample_time)]
         metrics["solver"] = settings[method].solver
         results[method], traces[method] = metrics, trace
-        _save_run(args.out / method, method, trace, metrics, settings[method])
+        _save_run(args.out / method, method, trace, metrics, settings[method],
+                  not args.no_figures)
         pe = metrics["excitation"]
         print(f"{method:8s} collection: PE rank {pe['rank']}/{pe['required']} "
               f"(order {pe['order']})")
@@ -266,9 +272,10 @@ def run(args: argparse.Namespace) -> int:
                   f"undisturbed error {episode['recovered_after_s']:.2f} s after its end")
     if len(methods) > 1:
         comparison.write(args.out, results)
-        tracked = {m: trace.tracking() for m, trace in traces.items()}
-        plots.fig1_tracking(args.out / "fig1_tracking.png", tracked)
-        plots.fig2_inputs(args.out / "fig2_inputs.png", tracked,
-                          **_bounds(settings[methods[0]]))
+        if not args.no_figures:
+            tracked = {m: trace.tracking() for m, trace in traces.items()}
+            plots.fig1_tracking(args.out / "fig1_tracking.png", tracked)
+            plots.fig2_inputs(args.out / "fig2_inputs.png", tracked,
+                              **_bounds(settings[methods[0]]))
         print(f"comparison: {args.out / 'comparison.md'}")
     return 0
