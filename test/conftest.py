@@ -37,6 +37,36 @@ def source_config() -> Path:
     return Path(__file__).resolve().parents[1] / "config"
 
 
+def kideepc(*args: str | Path) -> None:
+    """Run ``kideepc ARGS --no-progress`` in this process; it must succeed."""
+    from kideepc_ros.cli import main
+
+    assert main([str(arg) for arg in args] + ["--no-progress"]) == 0
+
+
+LAG_SWEEP = ("sweep", "--methods", "kideepc,nmpc", "--noise", "0:0,0.01:0.01", "--seeds", "2",
+             "--steps", "40")
+"""The arguments of :func:`lag_sweep` (``--jobs`` and ``--out`` aside)."""
+
+
+@pytest.fixture(scope="session")
+def lag_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The ``--out`` of one small :data:`LAG_SWEEP` on two processes; read it, do not change
+    it (copy it first)."""
+    out = tmp_path_factory.mktemp("lag_sweep") / "sweep"
+    kideepc(*LAG_SWEEP, "--jobs", "2", "--out", out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def nmpc_bench(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The ``--out`` of a short ``kideepc bench`` of the NMPC on RTI/DAQP and IPOPT."""
+    out = tmp_path_factory.mktemp("nmpc_bench") / "bench"
+    kideepc("bench", "--steps", "15", "--methods", "nmpc", "--solvers", "rti/daqp", "ipopt",
+            "--out", out)
+    return out
+
+
 @pytest.fixture
 def ros(tmp_path: Path) -> Iterator[RosSession]:
     """A ROS session for one test (see ``ros_fixtures.ros_session``)."""

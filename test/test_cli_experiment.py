@@ -68,10 +68,8 @@ def test_experiment_reports_invalid_config(tmp_path, capsys):
     assert "'horizon' must be >= 1" in capsys.readouterr().err
 
 
-def test_bench_reports_every_pair_and_ratio(tmp_path):
-    out = tmp_path / "bench"
-    assert main(["bench", "--steps", "15", "--methods", "nmpc", "--solvers", "rti/daqp",
-                 "ipopt", "--out", str(out), "--no-progress"]) == 0
+def test_bench_reports_every_pair_and_ratio(nmpc_bench):
+    out = nmpc_bench
     report = json.loads((out / "bench.json").read_text())
     assert report["machine"]["cores"] == os.cpu_count()
     assert report["machine"]["versions"]["casadi"] and report["machine"]["blas"]["name"]

@@ -2,14 +2,15 @@
 figures as the process pool."""
 
 import json
+import shutil
 
 import pytest
+from conftest import LAG_SWEEP
 
 from kideepc_ros.cli import main
 from kideepc_ros.cli.sweep import CellStore
 
-ARGS = ["sweep", "--methods", "kideepc,nmpc", "--noise", "0:0,0.01:0.01", "--seeds", "2",
-        "--steps", "40", "--no-progress"]
+ARGS = [*LAG_SWEEP, "--no-progress"]
 
 
 TIMINGS = ("solve_ms", "work_ms")  # wall-clock figures: the only ones that may differ
@@ -24,9 +25,10 @@ def sweep(out, *extra) -> dict:
     return json.loads((out / "sweep.json").read_text())
 
 
-def test_an_interrupted_sweep_resumes_without_rerunning_finished_runs(tmp_path):
+def test_an_interrupted_sweep_resumes_without_rerunning_finished_runs(tmp_path, lag_sweep):
     out = tmp_path / "sweep"
-    first = sweep(out, "--jobs", "2")
+    shutil.copytree(lag_sweep, out)  # a finished LAG_SWEEP on two processes
+    first = json.loads((out / "sweep.json").read_text())
     cells = sorted((out / "cells").glob("*.json"))
     assert first["reused"] == 0 and len(cells) == len(first["runs"]) == 8
     kept = {path: path.stat().st_mtime_ns for path in cells[2:]}
@@ -57,11 +59,10 @@ def test_an_edited_configuration_is_not_served_from_the_store(tmp_path):
 
 
 @pytest.mark.slow
-def test_ray_gives_the_process_pool_figures_to_the_last_digit(tmp_path):
+def test_ray_gives_the_process_pool_figures_to_the_last_digit(tmp_path, lag_sweep):
     pytest.importorskip("ray", reason="the 'cluster' extra is not installed")
-    pool = sweep(tmp_path / "pool", "--jobs", "2")
+    pool = json.loads((lag_sweep / "sweep.json").read_text())  # on two processes
     ray = sweep(tmp_path / "ray", "--ray")
     assert ray["reused"] == 0
     assert figures(ray) == figures(pool) and ray["table"] == pool["table"]
-    assert (tmp_path / "ray" / "sweep.md").read_text() == \
-        (tmp_path / "pool" / "sweep.md").read_text()
+    assert (tmp_path / "ray" / "sweep.md").read_text() == (lag_sweep / "sweep.md").read_text()

@@ -2,6 +2,7 @@
 problems are built once."""
 
 import copy
+import functools
 
 import casadi as ca
 import numpy as np
@@ -15,9 +16,10 @@ from kideepc_ros.core.reduced_rti_solver import ReducedRtiSolver
 from kideepc_ros.core.solvers import IpoptSolver, RtiSolver
 
 
-def _step_data(method: str, tracking_steps: int = 30):
+@functools.cache
+def _caught(method: str, tracking_steps: int):
     """Run a short closed loop; (settings, controller, the StepData and warm start of the next
-    step), caught on their way into the solver."""
+    step), caught on their way into the solver. Once a method: the loop is deterministic."""
     settings = load_controller_settings(overrides={"method": method})
     controller = RecedingHorizonController(settings)
     plant = make_plant(load_sim_settings())
@@ -36,13 +38,26 @@ def _step_data(method: str, tracking_steps: int = 30):
     return settings, controller, caught["data"], caught["w0"]
 
 
+def _step_data(method: str, tracking_steps: int = 30):
+    """:func:`_caught`, with a copy of the StepData and warm start for the caller to use."""
+    settings, controller, data, w0 = _caught(method, tracking_steps)
+    return settings, controller, copy.deepcopy(data), w0.copy()
+
+
+@functools.cache
+def _ipopt_solution(method: str):
+    """IPOPT's solution of :func:`_step_data`'s step (the reference the RTI solvers meet)."""
+    _, controller, data, w0 = _step_data(method)
+    return IpoptSolver(controller.problem, max_iterations=200, max_wall_time=30.0).solve(w0,
+                                                                                        data)
+
+
 @pytest.mark.parametrize("method", ["kideepc", "deepc", "nmpc"])
 def test_gauss_newton_converges_to_the_ipopt_solution(method):
     settings, controller, data, w0 = _step_data(method)
     problem = controller.problem
     rti = RtiSolver(problem, "daqp")
-    ipopt = IpoptSolver(problem, max_iterations=200, max_wall_time=30.0)
-    exact = ipopt.solve(w0, data)
+    exact = _ipopt_solution(method)
     assert exact.success, exact.status
     gauss_newton = rti.solve(w0, data, iterations=8)
     assert gauss_newton.success, gauss_newton.status
@@ -66,7 +81,7 @@ def test_reduced_solver_converges_to_the_ipopt_solution(method, hessian):
     solver = ReducedRtiSolver(problem, "daqp", hessian)
     fast = solver.solve(w0, data, iterations=8)
     assert fast.success, fast.status
-    exact = IpoptSolver(problem, max_iterations=200, max_wall_time=30.0).solve(w0, data)
+    exact = _ipopt_solution(method)
     assert exact.success, exact.status
     parameters = problem.parameters(data)
     np.testing.assert_allclose(np.asarray(problem.plan(fast.w, parameters)[0]),
