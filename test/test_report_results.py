@@ -4,33 +4,35 @@ page equal to the rendering of its committed files, and the measurement resuming
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
+from conftest import kideepc
 
 from kideepc_ros.cli import main
 from kideepc_ros.cli import results as command
 from kideepc_ros.report import results
 
 
-def kideepc(*args: str | Path) -> None:
-    assert main([str(a) for a in args] + ["--no-progress"]) == 0
+@pytest.fixture(scope="module")
+def study(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny paper study, laid out as ``kideepc results --measure`` writes it."""
+    root = tmp_path_factory.mktemp("paper-study")
+    kideepc("experiment", "--method", "all", "--steps", "50", "--no-figures", "--out",
+            root / "experiment")
+    return root
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Tiny runs of the entries' commands, laid out as ``kideepc results --measure`` does."""
-    root = tmp_path_factory.mktemp("runs")
-    kideepc("experiment", "--method", "all", "--steps", "50", "--out",
-            root / "paper-study" / "experiment")
-    kideepc("sweep", "--steps", "40", "--seeds", "2", "--noise", "0:0,0.01:0.01", "--jobs", "1",
-            "--out", root / "noisy-odometry" / "sweep")
-    kideepc("bench", "--steps", "30", "--methods", "kideepc", "nmpc", "--solvers", "rti/daqp",
-            "ipopt", "--out", root / "solver-benchmark" / "bench")
-    window = ["bench", "--steps", "30", "--methods", "kideepc", "--solvers", "rti/daqp",
-              "--sweep", "data_length=150,300"]
-    kideepc(*window, "--sweep", "horizon=30,60", "--out", root / "data-window" / "reduced")
-    kideepc(*window, "--forms", "full", "--out", root / "data-window" / "full")
+def window(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny data-window entry: the reduced form over T = 150, 200 and N = 30, 60 ((150, 60)
+    is invalid: skipped), the full form over T = 150, 200 at N = 30, as two parts."""
+    root = tmp_path_factory.mktemp("data-window")
+    sweep = ["bench", "--steps", "12", "--methods", "kideepc", "--solvers", "rti/daqp",
+             "--sweep", "data_length=150,200"]
+    kideepc(*sweep, "--sweep", "horizon=30,60", "--out", root / "reduced")
+    kideepc(*sweep, "--forms", "full", "--out", root / "full")
     return root
 
 
@@ -39,12 +41,10 @@ def rows(lines: list[str]) -> dict[str, str]:
     return {line.split("|")[1].strip(): line for line in lines[2:]}
 
 
-def test_the_paper_study_table_holds_each_methods_figures_and_the_papers(runs):
-    lines = results.paper_study(runs / "paper-study")
-    table = rows(lines)
+def test_the_paper_study_table_holds_each_methods_figures_and_the_papers(study):
+    table = rows(results.paper_study(study))
     for method in ("kideepc", "deepc", "nmpc"):
-        metrics = json.loads((runs / "paper-study" / "experiment" / method / "metrics.json")
-                             .read_text())
+        metrics = json.loads((study / "experiment" / method / "metrics.json").read_text())
         assert f" {metrics['mean_error_m']:.4f} " in table["mean Euclidean error [m]"]
         assert f" {metrics['max_error_m']:.4f} " in table["max error [m]"]
         assert f" {metrics['mean_abs_du']:.4f} " in table["mean abs Δu (chattering)"]
@@ -55,9 +55,9 @@ def test_the_paper_study_table_holds_each_methods_figures_and_the_papers(runs):
     assert table["solver failures"].endswith("| 0 | 404 |")
 
 
-def test_the_noise_table_has_a_row_a_level_with_the_seeds_spread(runs):
-    report = json.loads((runs / "noisy-odometry" / "sweep" / "sweep.json").read_text())
-    table = rows(results.noisy_odometry(runs / "noisy-odometry"))
+def test_the_noise_table_has_a_row_a_level_with_the_seeds_spread(lag_sweep):
+    report = json.loads((lag_sweep / "sweep.json").read_text())
+    table = rows(results.noisy_odometry(lag_sweep.parent))
     assert list(table) == ["none", "0.01 m / 0.01 m/s"]
     for entry in report["table"]:
         row = table["none" if entry["pose_std"] == 0 else "0.01 m / 0.01 m/s"]
@@ -69,10 +69,10 @@ def test_the_noise_table_has_a_row_a_level_with_the_seeds_spread(runs):
             assert f" {entry['mean_error_m']:.4f} " in row
 
 
-def test_the_benchmark_table_has_a_row_a_run_with_its_ratio_to_ipopt(runs):
-    report = json.loads((runs / "solver-benchmark" / "bench" / "bench.json").read_text())
-    lines = results.solver_benchmark(runs / "solver-benchmark")
-    assert len(lines) == 2 + len(report["runs"]) == 6
+def test_the_benchmark_table_has_a_row_a_run_with_its_ratio_to_ipopt(nmpc_bench):
+    report = json.loads((nmpc_bench / "bench.json").read_text())
+    lines = results.solver_benchmark(nmpc_bench.parent)
+    assert len(lines) == 2 + len(report["runs"]) == 4
     for run, line in zip(report["runs"], lines[2:], strict=True):
         assert line.startswith(f"| {run['method']} | {run['solver']} | {run['build_s']:.2f} |")
         assert f" {run['mean_error_m']:.4f} " in line
@@ -82,12 +82,11 @@ def test_the_benchmark_table_has_a_row_a_run_with_its_ratio_to_ipopt(runs):
         assert line.endswith(f" {ratio:.1f}× |" if ratio else " – |")
 
 
-def test_the_data_window_table_has_a_column_a_window_and_the_fitted_growth(runs):
-    root = runs / "data-window"
-    reduced = json.loads((root / "reduced" / "bench.json").read_text())
-    full = json.loads((root / "full" / "bench.json").read_text())
-    lines = results.data_window(root)
-    assert lines[0] == "| N (form) | T = 150 | T = 300 | growth exponent in T |"
+def test_the_data_window_table_has_a_column_a_window_and_the_fitted_growth(window):
+    reduced, full = (json.loads((window / part / "bench.json").read_text())
+                     for part in ("reduced", "full"))
+    lines = results.data_window(window)
+    assert lines[0] == "| N (form) | T = 150 | T = 200 | growth exponent in T |"
     table = rows(lines)
     assert list(table) == ["30 (reduced)", "60 (reduced)", "30 (full)",
                            "mean error, reduced / full [m] (N = 30)"]
@@ -96,20 +95,25 @@ def test_the_data_window_table_has_a_column_a_window_and_the_fitted_growth(runs)
         work = run["work_ms"]
         assert f" {work['median']:.2f} / {work['p99']:.2f} " in table[
             f"{run['horizon']} ({run['form']})"]
-    for fit in reduced["growth"] + full["growth"]:
+    fits = reduced["growth"] + full["growth"]
+    assert len(fits) == 2  # N = 60 has one valid T: no fit
+    for fit in fits:
         horizon = fit["fixed"].get("horizon", 30)
-        assert f" {fit['exponent']:.2f} (" in table[f"{horizon} ({fit['form']})"]
+        assert table[f"{horizon} ({fit['form']})"].endswith(
+            f" {fit['exponent']:.2f} ({fit['ratio_largest_to_smallest']:.2f}× from 150 to 200) |")
     errors = table["mean error, reduced / full [m] (N = 30)"]
-    for length in (150, 300):
+    for length in (150, 200):
         a, b = (next(r["mean_error_m"] for r in report["runs"]
                      if r["data_length"] == length and r["horizon"] == 30)
                 for report in (reduced, full))
         assert f" {a:.5f} / {b:.5f} " in errors
-    assert "Skipped as invalid (T, N): (150, 60)." in results.render(results.entry(
-        "data-window"), root)
+    assert "Skipped as invalid (T, N): (150, 60)." in results.render(
+        results.entry("data-window"), window)
 
 
-def test_write_replaces_the_blocks_only_and_check_sees_an_edited_figure(runs, tmp_path):
+def test_write_replaces_the_blocks_only_and_check_sees_an_edited_figure(study, tmp_path):
+    runs = tmp_path / "runs"
+    shutil.copytree(study, runs / "paper-study")
     page = tmp_path / "results.md"
     prose = "# Results\n\nProse, kept as written.\n\n"
     page.write_text(f"{prose}<!-- results:machine -->\nold\n<!-- /results -->\n\nMiddle.\n\n"
@@ -132,14 +136,14 @@ def test_write_replaces_the_blocks_only_and_check_sees_an_edited_figure(runs, tm
 
 def test_measure_records_the_load_and_the_machine_and_resumes(tmp_path, capsys):
     item = results.Entry("tiny", (results.Part("one", ("experiment", "--method", "nmpc",
-                                                       "--steps", "5")),),
+                                                       "--steps", "5", "--no-figures")),),
                          ("one/nmpc/metrics.json",), results.paper_study)
     assert command.measure(item, tmp_path) == 0
     record = json.loads((tmp_path / "tiny" / results.RUN_FILE).read_text())
     part, = record["parts"]
     assert part["exit_code"] == 0 and part["wall_s"] > 0
     assert len(part["load_before"]) == len(part["load_after"]) == 3
-    assert part["command"] == ("kideepc experiment --method nmpc --steps 5 --out "
+    assert part["command"] == ("kideepc experiment --method nmpc --steps 5 --no-figures --out "
                                f"{tmp_path / 'tiny' / 'one'}")
     assert record["machine"]["cores"] >= 1 and record["machine"]["blas"]
     metrics = tmp_path / "tiny" / "one" / "nmpc" / "metrics.json"

@@ -159,18 +159,24 @@ def solver_benchmark(root: Path) -> list[str]:
                      str(r["steps_over_period"]), number(r["mean_error_m"]),
                      str(r["solver_failures"]),
                      number(versus["work_median_speedup"], "{:.1f}×") if versus else MISSING])
+    period = next((r["period_ms"] for r in report["runs"]), math.nan)
     return table(["method", "solver", "build [s]", "solve median / p99 [ms]",
-                  "whole tick median / p99 / max [ms]", "ticks > 50 ms", "mean error [m]",
+                  "whole tick median / p99 / max [ms]", f"ticks > {period:g} ms",
+                  "mean error [m]",
                   "failures", "vs IPOPT (tick median)"], rows, "lllllrrrr")
+
+
+def _benches(root: Path) -> list[dict[str, Any]]:
+    """The ``bench.json`` of every part under ``root``, by part name."""
+    return [read_json(path) for path in sorted(root.glob("*/bench.json"))]
 
 
 def data_window(root: Path) -> list[str]:
     """``kideepc bench --sweep data_length=...``: the tick against T, per horizon and form,
-    and the two forms' errors."""
-    runs = [r for part in ("reduced", "full")
-            for r in read_json(root / part / "bench.json")["runs"]]
-    growth = [g for part in ("reduced", "full")
-              for g in read_json(root / part / "bench.json").get("growth", [])]
+    and the two forms' errors (from every part's ``bench.json``)."""
+    benches = _benches(root)
+    runs = [r for report in benches for r in report["runs"]]
+    growth = [g for report in benches for g in report.get("growth", [])]
     lengths = sorted({r["data_length"] for r in runs})
     groups = sorted({(r["form"], r["horizon"]) for r in runs},
                     key=lambda g: (g[0] != "reduced", g[1]))
@@ -187,7 +193,8 @@ def data_window(root: Path) -> list[str]:
                     and g["fixed"].get("horizon", horizon) == horizon), None)
         rows.append([f"{horizon} ({form})", *cells,
                      f"{fit['exponent']:.2f} ({fit['ratio_largest_to_smallest']:.2f}× from "
-                     f"{lengths[0]} to {lengths[-1]})" if fit else MISSING])
+                     f"{fit['data_lengths'][0]:g} to {fit['data_lengths'][-1]:g})"
+                     if fit else MISSING])
     if len({form for form, _ in groups}) > 1:
         horizon = min(h for f, h in groups if f == "full")
         pairs = [(run("reduced", horizon, t), run("full", horizon, t)) for t in lengths]
@@ -203,8 +210,8 @@ def data_window(root: Path) -> list[str]:
 
 def _skipped(root: Path) -> list[tuple[int, int]]:
     """(T, N) points a data-window sweep skipped as invalid."""
-    return [(s["data_length"], s["horizon"]) for part in ("reduced", "full")
-            for s in read_json(root / part / "bench.json").get("skipped", [])]
+    return sorted({(s["data_length"], s["horizon"]) for report in _benches(root)
+                   for s in report.get("skipped", [])})
 
 
 def other_cases(root: Path) -> list[str]:
@@ -241,12 +248,13 @@ def demo(root: Path) -> list[str]:
                      "wall", number(m["mean_error_m"]), number(m["max_error_m"]),
                      number(r.get("baseline_mean_error_m")), str(r["failures"]),
                      str(r["deadline_misses"]),
-                     f"{m['off_grid']} / {r['ticks_expected'] - r['ticks']}",
+                     str(m["off_grid"]), f"{r['ticks']} / {r['ticks_expected']}",
                      timing(r["jitter_ms"], ("p99", "max"), "{:.0f}"),
                      timing(r["work_ms"]), r.get("verdict", "?")])
     return table(["run", "mean error [m]", "max [m]", "lock-stepped [m]", "failures",
-                  "deadline misses", "off grid / missing ticks", "tick lateness p99 / max [ms]",
-                  "tick work median / p99 [ms]", "verdict"], rows, "lrrrrrllll")
+                  "deadline misses", "ticks off the grid", "ticks received / expected",
+                  "tick lateness p99 / max [ms]", "tick work median / p99 [ms]", "verdict"],
+                 rows, "lrrrrrrllll")
 
 
 ENTRIES: tuple[Entry, ...] = (
