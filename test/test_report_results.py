@@ -14,6 +14,8 @@ from kideepc_ros.cli import main
 from kideepc_ros.cli import results as command
 from kideepc_ros.report import results
 
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory: pytest.TempPathFactory) -> Path:
@@ -109,6 +111,16 @@ def test_the_data_window_table_has_a_column_a_window_and_the_fitted_growth(windo
         assert f" {a:.5f} / {b:.5f} " in errors
     assert "Skipped as invalid (T, N): (150, 60)." in results.render(
         results.entry("data-window"), window)
+
+
+def test_the_page_equals_the_rendering_of_its_committed_files():
+    page = (DOCS / "results.md").read_text()
+    assert {"machine", "paper-study", "noisy-odometry", "data-window",
+            "solver-benchmark"} <= set(results.blocks(page))
+    assert results.render_page(page, DOCS / "results") == page
+    for name in results.blocks(page):
+        if name != "machine":
+            assert (DOCS / "results" / name / results.RUN_FILE).is_file()
 
 
 def test_write_replaces_the_blocks_only_and_check_sees_an_edited_figure(study, tmp_path):
