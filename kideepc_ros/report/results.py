@@ -328,9 +328,8 @@ def provenance(record: Mapping[str, Any]) -> list[str]:
             + (f"; other processes kept {others:.1f} of the {record['machine']['cores']} "
                "cores busy on average" if others is not None else ""))
     return [f"Measured by kideepc {record['version']}"
-            + (f" (commit {record['commit']})" if record.get("commit") else "")
-            + ", the error figures lock-stepped (independent of the load), the timings "
-            "wall-clock:", "", *lines]
+            + (f" (commit {record['commit']})" if record.get("commit") else "") + ":", "",
+            *lines]
 
 
 def render(item: Entry, root: Path) -> str:
