@@ -168,3 +168,14 @@ def test_measure_records_the_load_and_the_machine_and_resumes(tmp_path, capsys):
     lines = results.provenance(record)
     assert lines[-1].startswith(f"- `{part['command']}`: ")
     assert f"{part['load_before'][0]:.2f} / " in lines[-1]
+
+
+def test_the_command_lists_its_entries_and_refuses_what_it_cannot_do(capsys):
+    assert main(["results", "--list", "--only", "paper-study,demo", "--no-ros"]) == 0
+    assert capsys.readouterr().out == (
+        "paper-study/experiment: kideepc experiment --method all --steps 5000 --out "
+        "runs/results/paper-study/experiment\n")
+    assert main(["results"]) == 2
+    assert "nothing to do" in capsys.readouterr().err
+    assert main(["results", "--only", "paper", "--list"]) == 2
+    assert "no result entry 'paper'; known: paper-study," in capsys.readouterr().err
