@@ -7,7 +7,8 @@ No launch_testing: nodes run as subprocesses (``python -m kideepc_ros.nodes.<nam
 their own process groups, in a domain leased for the test (:mod:`kideepc_ros.launch.domain`) with
 discovery on localhost only. The test process joins the domain with its own rclpy context
 and probe node, waits for publisher/subscriber matching instead of sleeping, and at the end
-ends every child, shuts its context down and cleans Fast DDS shared memory.
+ends every child, shuts its context down and cleans Fast DDS shared memory (the
+:class:`~kideepc_ros.launch.probe.ProbeSession` the fault rig uses too).
 """
 
 from __future__ import annotations
@@ -22,13 +23,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from rclpy.signals import SignalHandlerOptions
 
 from kideepc_ros.core import metrics
 from kideepc_ros.core.experiment import run_closed_loop
@@ -36,51 +32,21 @@ from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.trace import STATUS_NAME, TickRecord, Trace
 from kideepc_ros.launch import processes
 from kideepc_ros.launch.domain import lease_domain
+from kideepc_ros.launch.probe import ProbeSession, localhost_environment
 
 MATCH_TIMEOUT = 10.0
 """Wall seconds to wait for publisher/subscriber matching."""
 _seeds = itertools.count()
 
 
-class RosSession:
-    """One test's ROS domain: child nodes, a probe node in this process, and clean-up.
+class RosSession(ProbeSession):
+    """One test's ROS domain: child nodes, a probe node in this process, and clean-up
+    (:class:`~kideepc_ros.launch.probe.ProbeSession`; a child that exits fails the test).
 
     Args:
         domain_id: the leased domain.
         log_dir: where the children's logs go (``<name>.log``).
     """
-
-    def __init__(self, domain_id: int, log_dir: Path) -> None:
-        self.domain_id = domain_id
-        self.log_dir = log_dir
-        self.env = processes.isolated_env(domain_id)
-        self.children: dict[str, subprocess.Popen] = {}
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node("probe", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    # ---------------------------------------------------------------------- children
-    def start(self, name: str, *params: str, ros_args: tuple[str, ...] = ()) -> subprocess.Popen:
-        """Start node ``name`` with ``-p`` overrides ``params`` (``"key:=value"``)."""
-        args = list(ros_args)
-        for param in params:
-            args += ["-p", param]
-        process = processes.start(processes.node_command(name, args), self.env,
-                                  self.log_dir / f"{name}.log")
-        self.children[name] = process
-        return process
-
-    def stop(self, name: str) -> int | None:
-        """SIGINT (then harder) node ``name`` and its group; its exit code."""
-        return processes.stop(self.children[name])
-
-    def log(self, name: str) -> str:
-        """The output of child ``name`` so far."""
-        path = self.log_dir / f"{name}.log"
-        return path.read_text(errors="replace") if path.exists() else ""
 
     def logs(self) -> str:
         """All children's output, for assertion messages."""
@@ -150,43 +116,25 @@ class RosSession:
             if subscription.topic_name not in skip:
                 self.wait_matched(subscription, alive=alive)
 
-    def close(self) -> None:
-        """End every child (process groups), the probe and the context; clean shared memory."""
-        processes.end_probe_session(self.children, self.executor, self.node, self.context)
-
 
 @contextmanager
 def ros_session(log_dir: Path) -> Iterator[RosSession]:
     """A :class:`RosSession` in a freshly leased domain, torn down on exit."""
-    lease = lease_domain(os.getpid() + 17 * next(_seeds))
-    saved = {key: os.environ.get(key) for key in ("ROS_DOMAIN_ID",
-                                                  "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    os.environ["ROS_DOMAIN_ID"] = str(lease.domain_id)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    session = None
-    try:
+    with lease_domain(os.getpid() + 17 * next(_seeds)) as lease, \
+            localhost_environment(lease.domain_id):
         session = RosSession(lease.domain_id, log_dir)
-        yield session
-    finally:
-        if session is not None:
+        try:
+            yield session
+        finally:
             session.close()
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-        lease.release()
 
 
 def run_node_briefly(name: str, *params: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
     """Run a node that is expected to exit by itself (e.g. on a bad parameter)."""
-    with lease_domain(os.getpid() + 17 * next(_seeds)) as lease:
-        args: list[str] = []
-        for param in params:
-            args += ["-p", param]
-        return subprocess.run(processes.node_command(name, args),
-                              env=processes.isolated_env(lease.domain_id), capture_output=True,
-                              text=True, timeout=timeout, check=False)
+    args: list[str] = []
+    for param in params:
+        args += ["-p", param]
+    return processes.run_to_exit(name, args, timeout, seed=os.getpid() + 17 * next(_seeds))
 
 
 def tracking_summary(records: list[TickRecord], method: str, steps: int) -> dict[str, Any]:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import os
-import subprocess
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -16,22 +15,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from rclpy.signals import SignalHandlerOptions
 
 from ..core.params import load_sim_settings
 from ..core.plants import make_plant
 from ..core.trace import STATUS_NAME, TickRecord
 from ..nodes import messages
-from . import processes
 from .domain import lease_domain
 from .fault_types import (
     ODOM_RATE,
@@ -43,30 +36,24 @@ from .fault_types import (
     Tick,
     fast_parameters,
 )
+from .probe import ProbeSession, localhost_environment
 
 
-class Rig:
-    """One scenario's ROS world: a leased domain, child nodes, and the probe with its plant.
+class Rig(ProbeSession):
+    """One scenario's ROS world: child nodes, and the probe with its plant, in domain
+    ``domain_id`` (:class:`~.probe.ProbeSession`: children, logs, the end).
 
     Args:
+        domain_id: the leased domain.
         log_dir: where the children's logs go.
         plant: integrate the probe's plant and publish its odometry (False: e.g. ugv_sim
-            publishes it).
+            publishes it, or no one does).
     """
 
-    def __init__(self, log_dir: Path, plant: bool = True) -> None:
-        log_dir.mkdir(parents=True, exist_ok=True)
-        self.log_dir = log_dir
-        self.lease = lease_domain(os.getpid() + 7919 * int(time.monotonic()))
-        self.env = processes.isolated_env(self.lease.domain_id)
-        self.children: dict[str, subprocess.Popen] = {}
+    def __init__(self, domain_id: int, log_dir: Path, plant: bool = True) -> None:
+        super().__init__(domain_id, log_dir, "faults_probe")
         self.expected_exit: set[str] = set()
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=self.lease.domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node("faults_probe", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        """Children that may exit without failing the scenario (it signals them)."""
         self.ticks: list[Tick] = []
         self.commands: list[Command] = []
         self.odoms: list[Odometry] = []
@@ -150,23 +137,20 @@ class Rig:
         self.odom_pub.publish(msg)
 
     # ---------------------------------------------------------------------- children
-    def start(self, name: str, *params: str, ros_args: tuple[str, ...] = ()) -> None:
-        """Start node ``name`` with ``-p`` overrides."""
-        args = list(ros_args)
-        for param in params:
-            args += ["-p", param]
-        self.children[name] = processes.start(processes.node_command(name, args), self.env,
-                                              self.log_dir / f"{name}.log")
-
     def start_controller(self, *params: str) -> None:
         """Start the controller (short data window) and wait for its first ticks."""
         self.start("controller", *fast_parameters(), *params)
         if not self.spin_until(lambda: len(self.ticks) >= 3, START_TIMEOUT):
             raise ScenarioError("the controller never ticked")
 
-    def log(self, name: str) -> str:
-        path = self.log_dir / f"{name}.log"
-        return path.read_text(errors="replace") if path.exists() else ""
+    def wait_configured(self, timeout: float = START_TIMEOUT) -> None:
+        """Wait until every probe subscription but odom has a publisher: the controller
+        has built its solver and created its endpoints (on a sim clock it ticks only once
+        a sim steps)."""
+        subscriptions = [s for s in self.node.subscriptions if s.topic_name != "/odom"]
+        if not self.spin_until(lambda: all(s.get_publisher_count() > 0
+                                           for s in subscriptions), timeout):
+            raise ScenarioError("the controller's endpoints never appeared")
 
     def _check_alive(self) -> None:
         for name, process in self.children.items():
@@ -218,29 +202,18 @@ class Rig:
         return Observation(fault, fault if zero_from is None else zero_from, end, facts,
                            list(self.ticks), list(self.commands))
 
-    def close(self) -> None:
-        processes.end_probe_session(self.children, self.executor, self.node, self.context)
-        self.lease.release()
 
 
 @contextmanager
 def rig(log_dir: Path, plant: bool = True) -> Iterator[Rig]:
-    """A :class:`Rig`, torn down on exit."""
-    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    session = None
-    try:
-        session = Rig(log_dir, plant)
-        yield session
-    finally:
-        if session is not None:
+    """A :class:`Rig` in a freshly leased domain, torn down on exit."""
+    with lease_domain(os.getpid() + 7919 * int(time.monotonic())) as lease, \
+            localhost_environment():
+        session = Rig(lease.domain_id, log_dir, plant)
+        try:
+            yield session
+        finally:
             session.close()
-        if saved is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
-
-
 
 
 def path_message(xy: np.ndarray, times: np.ndarray | None = None, frame: str = "odom") -> PathMsg:

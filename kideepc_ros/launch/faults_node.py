@@ -16,7 +16,6 @@ from rclpy.parameter import Parameter
 from ..core.params import load_sim_settings
 from ..nodes import messages
 from . import processes
-from .domain import lease_domain
 from .fault_measures import commands_between, quote
 from .fault_rig import rig
 from .fault_types import ZERO_WITHIN, Observation, Scenario, ScenarioError
@@ -79,14 +78,12 @@ def _run_bad_parameters(name: str, log_dir: Path) -> Observation:
             path.write_text(text)
         ros_args = ["--params-file", str(path)]
     start = time.monotonic()
-    with lease_domain(os.getpid() + 31) as lease:
-        try:
-            result = subprocess.run(processes.node_command("controller", ros_args),
-                                    env=processes.isolated_env(lease.domain_id),
-                                    capture_output=True, text=True, timeout=90, check=False)
-            code, output = result.returncode, result.stdout + result.stderr
-        except subprocess.TimeoutExpired as error:
-            code, output = None, f"still running after {error.timeout} s"
+    try:
+        result = processes.run_to_exit("controller", ros_args, timeout=90.0,
+                                       seed=os.getpid() + 31)
+        code, output = result.returncode, result.stdout + result.stderr
+    except subprocess.TimeoutExpired as error:
+        code, output = None, f"still running after {error.timeout} s"
     (log_dir / "controller.log").write_text(output)
     return Observation(facts={"exit": code, "output": output.strip(),
                               "seconds": time.monotonic() - start})

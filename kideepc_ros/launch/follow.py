@@ -14,22 +14,18 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from rclpy.signals import SignalHandlerOptions
 
 from ..core.metrics import euclidean_errors
 from ..core.trace import TickRecord, status_node
+from .probe import DomainNode
 
 PROGRESS_PERIOD = 5.0
 """Wall seconds between two progress lines."""
 
 
-class TickFollower:
+class TickFollower(DomainNode):
     """A node in domain ``domain_id`` (localhost discovery) collecting :class:`TickRecord`.
 
     ``stop`` is anything whose truth means "give up now" (the demo's signal request); the
@@ -38,12 +34,7 @@ class TickFollower:
 
     def __init__(self, domain_id: int, stop: object = False) -> None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node("kideepc_demo", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain_id, "kideepc_demo")
         self.records: list[TickRecord] = []
         """Every controller's records, in arrival order."""
         self.by_node: dict[str, list[TickRecord]] = {}
@@ -126,9 +117,7 @@ class TickFollower:
 
     def close(self) -> None:
         """Leave the domain."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        self.leave()
 
 
 def _progress(record: TickRecord, begin: float | None) -> str:

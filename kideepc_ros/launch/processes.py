@@ -1,8 +1,9 @@
 """Start and stop the package's nodes as child processes in an isolated ROS domain.
 
-Used by ``kideepc demo`` and by the tests (no launch, no launch_testing). Children run in
-their own session so that the whole process group can be ended; Fast DDS shared memory left
-by a killed child is cleaned with ``fastdds shm clean``.
+Used by ``kideepc demo``, the fault rig and the tests (no launch, no launch_testing; a probe
+node with its children: :mod:`.probe`). Children run in their own session so that the whole
+process group can be ended; Fast DDS shared memory left by a killed child is cleaned with
+``fastdds shm clean``.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+
+from .domain import lease_domain
 
 NODE_MODULES = {
     "controller": "kideepc_ros.nodes.controller",
@@ -103,19 +106,17 @@ BUSY_LOOP = ("import signal, sys\n"
 """A CPU-bound child (``kideepc demo --load N``): one core's worth of other work."""
 
 
-def end_probe_session(children: dict[str, subprocess.Popen], executor, node,
-                      context) -> None:
-    """End a probe's session (the fault rig's, the tests'): every child (process groups),
-    then the probe node, its executor and its rclpy context, and the shared memory a killed
-    node may have left."""
-    import rclpy  # the ROS-free commands that use this module never get here
+def run_to_exit(name: str, ros_args: list[str], timeout: float = 60.0,
+                seed: int | None = None) -> subprocess.CompletedProcess:
+    """Run node ``name`` in a leased domain of its own until it exits by itself (a bad
+    parameter ends it at once), output captured as text.
 
-    for process in children.values():
-        stop(process)
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown(context=context)
-    clean_shared_memory()
+    Raises:
+        subprocess.TimeoutExpired: still running after ``timeout`` wall seconds.
+    """
+    with lease_domain(seed) as lease:
+        return subprocess.run(node_command(name, ros_args), env=isolated_env(lease.domain_id),
+                              capture_output=True, text=True, timeout=timeout, check=False)
 
 
 def start_load(count: int) -> list[subprocess.Popen]:
