@@ -66,7 +66,13 @@ def find_message(messages_: list[str], text: str) -> str:
 
 
 def commands_between(obs: Observation, start: float, end: float = math.inf) -> list[Command]:
+    """The commands received in [start, end] (monotonic s)."""
     return [c for c in obs.commands if start <= c.received <= end]
+
+
+def moving_between(obs: Observation, start: float, end: float = math.inf) -> list[Command]:
+    """The non-zero commands received in [start, end] (monotonic s)."""
+    return [c for c in commands_between(obs, start, end) if not c.zero]
 
 
 def saturated_runs(commands: list[Command], index: int) -> int:

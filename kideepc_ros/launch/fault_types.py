@@ -20,6 +20,8 @@ PHASE_TIMEOUT = 60.0
 """Wall seconds to reach a phase (e.g. tracking after the collection)."""
 ZERO_WITHIN = 0.3
 """A fault that must stop the robot does so within this (s, fault to first zero Twist)."""
+WARN, ERROR = 1, 2
+"""``diagnostic_msgs/DiagnosticStatus`` levels (a :class:`Tick`'s ``level``)."""
 SATURATED = 0.999
 """|u| at or above this is a saturated command."""
 MUST_BE_FINITE = ("stamp", "u_v", "u_omega", "solve_ms", "qp_ms", "work_ms", "jitter_ms",

@@ -29,12 +29,19 @@ from .fault_measures import measure
 from .fault_types import ZERO_WITHIN, Observation, Scenario, ScenarioError
 from .faults_node import (
     BAD_PARAMETERS,
+    EXIT_WITHIN,
     bad_parameters_scenario,
+    check_no_clock_sigint,
     check_sigkill,
+    check_sigkill_sim_clock,
     check_sigterm,
+    check_sigterm_constructing,
     check_use_sim_time,
+    run_no_clock_sigint,
     run_sigkill,
+    run_sigkill_sim_clock,
     run_sigterm,
+    run_sigterm_constructing,
     run_use_sim_time,
 )
 from .faults_odometry import (
@@ -71,7 +78,8 @@ SCENARIOS: tuple[Scenario, ...] = (
     Scenario("future_stamp_then_dies", "odometry stamped 2 s ahead refused (stopped); "
              f"source dies: zero within {ZERO_WITHIN} s, no command after",
              run_future_then_dies, check_future_then_dies),
-    Scenario("odometry_dies", f"zero within {ZERO_WITHIN} s (odom_timeout), no command after",
+    Scenario("odometry_dies", f"zero within {ZERO_WITHIN} s (odom_timeout), no command after; "
+             "every tick on odometry older than odom_timeout stopped with zero, no other",
              run_source_dies, check_source_dies),
     Scenario("pose_jump_100m", "ignored as a glitch (WARN 'odometry ignored'), no saturated "
              "command, no stop", run_pose_jump, check_pose_jump),
@@ -93,12 +101,21 @@ SCENARIOS: tuple[Scenario, ...] = (
              run_nan_reference, check_nan_reference),
     Scenario("use_sim_time_at_run_time", "set_parameters use_sim_time (and horizon) refused "
              "(read-only), ticks go on", run_use_sim_time, check_use_sim_time),
-    *(bad_parameters_scenario(name, what) for name, (what, _) in BAD_PARAMETERS.items()),
-    Scenario("nan_odometry", f"stopped 'not finite', zero within {ZERO_WITHIN} s, resumes",
-             run_nan_odometry, check_nan_odometry),
-    Scenario("sigterm", "exit 0, last Twist zero, no traceback", run_sigterm, check_sigterm),
+    *(bad_parameters_scenario(name) for name in BAD_PARAMETERS),
+    Scenario("nan_odometry", f"stopped 'not finite' (WARN), zero within {ZERO_WITHIN} s, "
+             "resumes with no stopped tick", run_nan_odometry, check_nan_odometry),
+    Scenario("sigterm", f"controller: exit 0 within {EXIT_WITHIN:g} s, last Twist zero, no "
+             "traceback; then ugv_sim: exit 0, no traceback", run_sigterm, check_sigterm),
     Scenario("sigkill_sim_cmd_timeout", "ugv_sim stops applying the last command after its "
-             "cmd_timeout, v decays to 0", run_sigkill, check_sigkill),
+             "cmd_timeout, v and omega decay to 0", run_sigkill, check_sigkill),
+    Scenario("sigkill_sim_clock", "sim clock: ugv_sim holds the last command while at most "
+             "cmd_timeout old in sim time, then steps on with zero", run_sigkill_sim_clock,
+             check_sigkill_sim_clock),
+    Scenario("sigint_no_clock", f"sim clock, no /clock (no tick): exit 0 within {EXIT_WITHIN:g} "
+             "s, a zero Twist, no traceback", run_no_clock_sigint, check_no_clock_sigint),
+    Scenario("sigterm_while_building", "SIGTERM while the solver is built: built, then shut "
+             "down the normal way ('zero command sent'), exit 0, no traceback",
+             run_sigterm_constructing, check_sigterm_constructing),
 )
 """Every scenario, in the order of the table."""
 

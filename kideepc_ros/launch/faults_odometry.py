@@ -10,19 +10,21 @@ from typing import Any
 
 from nav_msgs.msg import Odometry
 
+from ..core.params import load_controller_settings
 from ..nodes import messages
 from .fault_measures import (
     commands_between,
     find_message,
     longest_saturated_run,
     messages_between,
+    moving_between,
     quote,
     saturated_counts,
     saturated_runs,
     saturation_text,
 )
 from .fault_rig import rig, robot_xy
-from .fault_types import ZERO_WITHIN, Observation
+from .fault_types import WARN, ZERO_WITHIN, Observation
 
 
 def _zero_quaternion(msg: Odometry) -> Odometry:
@@ -72,7 +74,7 @@ def check_future_then_dies(obs: Observation, m: dict[str, Any]) -> tuple[bool, s
     refused = next((c for c in obs.commands if c.received >= obs.facts["future"] and c.zero),
                    None)
     refused_s = refused.received - obs.facts["future"] if refused else math.nan
-    moving = [c for c in commands_between(obs, died + ZERO_WITHIN) if not c.zero]
+    moving = moving_between(obs, died + ZERO_WITHIN)
     passed = m["zero_s"] <= ZERO_WITHIN and not moving and bool(ahead)
     return passed, (f"future stamps: zero after {refused_s:.3f} s, {quote(ahead)}; source "
                     f"dead: zero after {m['zero_s']:.3f} s, {len(moving)} non-zero commands "
@@ -91,11 +93,19 @@ def run_source_dies(log_dir: Path) -> Observation:
 
 def check_source_dies(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     old = find_message(messages_between(obs, obs.fault), "old (odom_timeout")
-    moving = [c for c in commands_between(obs, obs.fault + ZERO_WITHIN) if not c.zero]
-    before = [c for c in commands_between(obs, obs.fault - 0.5, obs.fault) if not c.zero]
-    passed = m["zero_s"] <= ZERO_WITHIN and not moving and bool(old) and bool(before)
+    moving = moving_between(obs, obs.fault + ZERO_WITHIN)
+    before = moving_between(obs, obs.fault - 0.5, obs.fault)
+    # Every tick obeys odom_timeout: stopped with zero on older odometry, not on fresher.
+    timeout_ms = 1e3 * load_controller_settings().odom_timeout
+    late = [t.record for t in obs.ticks if t.record.odom_age_ms > timeout_ms]
+    fresh = [t.record for t in obs.ticks if t.record.odom_age_ms <= timeout_ms]
+    broken = (sum(r.phase != "stopped" or (r.u_v, r.u_omega) != (0.0, 0.0) for r in late)
+              + sum(r.phase == "stopped" for r in fresh))
+    passed = (m["zero_s"] <= ZERO_WITHIN and not moving and bool(old) and bool(before)
+              and bool(late) and not broken)
     return passed, (f"zero after {m['zero_s']:.3f} s, {len(moving)} non-zero commands later "
-                    f"than {ZERO_WITHIN} s, {quote(old)}")
+                    f"than {ZERO_WITHIN} s, {quote(old)}; {len(late)} ticks on odometry older "
+                    f"than odom_timeout, {broken} ticks against it")
 
 
 # ---- 3: a pose jump; a zero quaternion
@@ -224,9 +234,14 @@ def run_nan_odometry(log_dir: Path) -> Observation:
 def check_nan_odometry(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     cleared = obs.facts["cleared"]
     said = find_message(messages_between(obs, obs.fault, cleared + 0.1), "not finite")
-    held = [c for c in commands_between(obs, obs.fault + ZERO_WITHIN, cleared) if not c.zero]
+    held = moving_between(obs, obs.fault + ZERO_WITHIN, cleared)
     resumed = [t.record for t in obs.ticks if t.received > cleared + 0.1]
     moving = any(r.phase == "collecting" and r.u_v != 0.0 for r in resumed)
-    passed = m["zero_s"] <= ZERO_WITHIN and not held and bool(said) and moving
+    stopped = [t for t in obs.ticks if t.record.phase == "stopped"]
+    not_warn = sum(t.level != WARN for t in stopped)
+    late = sum(t.received > cleared + 0.1 for t in stopped)
+    passed = (m["zero_s"] <= ZERO_WITHIN and not held and bool(said) and moving
+              and bool(stopped) and not not_warn and not late)
     return passed, (f"zero after {m['zero_s']:.3f} s, {quote(said)}, {len(held)} non-zero "
-                    f"commands while NaN; resumed collecting: {moving}")
+                    f"commands while NaN; {len(stopped)} stopped ticks, {not_warn} not WARN, "
+                    f"{late} after the NaN ended; resumed collecting: {moving}")

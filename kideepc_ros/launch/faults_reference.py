@@ -15,7 +15,7 @@ from rclpy.serialization import serialize_message
 from ..core.params import load_controller_settings
 from .fault_measures import find_message, messages_between, quote
 from .fault_rig import Rig, path_message, rig, robot_xy
-from .fault_types import Observation
+from .fault_types import ERROR, WARN, Observation
 
 # ---- 6: a huge reference
 HUGE_POSES = 100_000
@@ -38,7 +38,7 @@ def run_huge_reference(log_dir: Path) -> Observation:
 
 
 def check_huge_reference(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
-    error = find_message(messages_between(obs, obs.fault, level=2), "max_reference_poses")
+    error = find_message(messages_between(obs, obs.fault, level=ERROR), "max_reference_poses")
     tracking = sum(t.record.phase == "tracking" for t in obs.ticks if t.received >= obs.fault)
     stall_ok = m["stall_s"] < 2 * load_controller_settings().sample_time
     passed = bool(error) and stall_ok and tracking > 0
@@ -80,7 +80,7 @@ def run_far_reference(log_dir: Path) -> Observation:
 
 
 def check_far_reference(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
-    far = find_message(messages_between(obs, obs.fault, level=1), "m from the robot")
+    far = find_message(messages_between(obs, obs.fault, level=WARN), "m from the robot")
     return bool(far), f"WARN {quote(far)}"
 
 
@@ -92,7 +92,7 @@ def run_map_reference(log_dir: Path) -> Observation:
 
 
 def check_map_reference(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
-    error = find_message(messages_between(obs, obs.fault, level=2), "'map'")
+    error = find_message(messages_between(obs, obs.fault, level=ERROR), "'map'")
     followed = find_message(messages_between(obs, obs.fault), "following a")
     return bool(error) and not followed, f"ERROR {quote(error)}; followed: {bool(followed)}"
 
@@ -104,5 +104,5 @@ def run_nan_reference(log_dir: Path) -> Observation:
 
 
 def check_nan_reference(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
-    error = find_message(messages_between(obs, obs.fault, level=2), "finite positions")
+    error = find_message(messages_between(obs, obs.fault, level=ERROR), "finite positions")
     return bool(error), f"ERROR {quote(error)}"
