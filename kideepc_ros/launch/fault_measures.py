@@ -8,7 +8,15 @@ from typing import Any
 import numpy as np
 
 from ..core.metrics import expected_ticks
-from .fault_types import MUST_BE_FINITE, SATURATED, STATE_FIELDS, Command, Observation, Tick
+from .fault_types import (
+    MUST_BE_FINITE,
+    SATURATED,
+    STATE_FIELDS,
+    ZERO_WITHIN,
+    Command,
+    Observation,
+    Tick,
+)
 
 
 def _finite_record(tick: Tick) -> bool:
@@ -73,6 +81,18 @@ def commands_between(obs: Observation, start: float, end: float = math.inf) -> l
 def moving_between(obs: Observation, start: float, end: float = math.inf) -> list[Command]:
     """The non-zero commands received in [start, end] (monotonic s)."""
     return [c for c in commands_between(obs, start, end) if not c.zero]
+
+
+def stops(obs: Observation, m: dict[str, Any], since: float,
+          end: float = math.inf) -> tuple[bool, str]:
+    """Whether the robot stopped for the fault at ``since`` (monotonic s): the first zero
+    Twist within :data:`~.fault_types.ZERO_WITHIN` (``m["zero_s"]``, timed from
+    ``obs.zero_from``) and no non-zero one from ``ZERO_WITHIN`` after ``since`` to ``end``;
+    and that in words."""
+    moving = moving_between(obs, since + ZERO_WITHIN, end)
+    return (m["zero_s"] <= ZERO_WITHIN and not moving,
+            f"zero after {m['zero_s']:.3f} s, {len(moving)} non-zero commands later than "
+            f"{ZERO_WITHIN} s")
 
 
 def saturated_runs(commands: list[Command], index: int) -> int:

@@ -121,6 +121,17 @@ class Rig(ProbeSession):
         self._inject = list(mutators)
         self.injected_at = math.nan
 
+    def corrupt(self, mutate: Callable[[Odometry], Odometry] | None) -> float:
+        """Pass every odometry sample from now on through ``mutate`` (None: no longer);
+        now (monotonic s)."""
+        self.mutate = mutate
+        return time.monotonic()
+
+    def stop_source(self) -> float:
+        """The odometry source dies: no sample from now on; now (monotonic s)."""
+        self.source = False
+        return time.monotonic()
+
     def _publish_odom(self) -> None:
         now = time.monotonic()
         self._advance(now)
@@ -142,6 +153,12 @@ class Rig(ProbeSession):
         self.start("controller", *fast_parameters(), *params)
         if not self.spin_until(lambda: len(self.ticks) >= 3, START_TIMEOUT):
             raise ScenarioError("the controller never ticked")
+
+    def start_until(self, phase: str, count: int) -> None:
+        """Start the controller (:meth:`start_controller`), then wait for ``count`` ticks of
+        ``phase``: where most scenarios inject their fault."""
+        self.start_controller()
+        self.wait_phase(phase, count)
 
     def wait_configured(self, timeout: float = START_TIMEOUT) -> None:
         """Wait until every probe subscription but odom has a publisher: the controller

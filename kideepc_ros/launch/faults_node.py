@@ -18,12 +18,11 @@ from rclpy.parameter import Parameter
 from ..core.params import load_sim_settings
 from ..nodes import messages
 from . import processes
-from .fault_measures import moving_between, quote
+from .fault_measures import quote, stops
 from .fault_rig import Rig, rig
 from .fault_types import (
     PHASE_TIMEOUT,
     START_TIMEOUT,
-    ZERO_WITHIN,
     Observation,
     Scenario,
     ScenarioError,
@@ -34,8 +33,7 @@ from .fault_types import (
 # ---- 10: use_sim_time at run time
 def run_use_sim_time(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
-        r.start_controller()
-        r.wait_phase("collecting", 5)
+        r.start_until("collecting", 5)
         client = r.node.create_client(SetParameters, "/controller/set_parameters")
         if not r.spin_until(client.service_is_ready, 10.0):
             raise ScenarioError("/controller/set_parameters is not available")
@@ -145,8 +143,7 @@ def _signalled(r: Rig, name: str, sig: signal.Signals) -> tuple[float, int | Non
 def run_sigterm(log_dir: Path) -> Observation:
     with rig(log_dir, plant=False) as r:
         r.start("ugv_sim")
-        r.start_controller()
-        r.wait_phase("collecting", 10)
+        r.start_until("collecting", 10)
         # Spin meanwhile: the commands are timed as they arrive.
         fault, code, exit_s = _signalled(r, "controller", signal.SIGTERM)
         end = r.spin_for(0.3)
@@ -159,14 +156,13 @@ def run_sigterm(log_dir: Path) -> Observation:
 
 def check_sigterm(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     f = obs.facts
-    moving = moving_between(obs, obs.fault + ZERO_WITHIN)
+    stopped, stop_text = stops(obs, m, obs.fault)
     passed = (f["exit"] == 0 and f["exit_s"] <= EXIT_WITHIN and f["last_zero"]
-              and not f["traceback"] and not moving and f["sim_exit"] == 0
+              and not f["traceback"] and stopped and f["sim_exit"] == 0
               and not f["sim_traceback"])
-    return passed, (f"exit {f['exit']} after {f['exit_s']:.2f} s, zero after "
-                    f"{m['zero_s']:.3f} s, last Twist zero: {f['last_zero']}, {len(moving)} "
-                    f"non-zero later than {ZERO_WITHIN} s, traceback: {f['traceback']}; "
-                    f"ugv_sim: exit {f['sim_exit']}, traceback: {f['sim_traceback']}")
+    return passed, (f"exit {f['exit']} after {f['exit_s']:.2f} s, {stop_text}, last Twist zero: "
+                    f"{f['last_zero']}, traceback: {f['traceback']}; ugv_sim: exit "
+                    f"{f['sim_exit']}, traceback: {f['sim_traceback']}")
 
 
 def run_sigkill(log_dir: Path) -> Observation:

@@ -22,6 +22,7 @@ from .fault_measures import (
     saturated_counts,
     saturated_runs,
     saturation_text,
+    stops,
 )
 from .fault_rig import rig, robot_xy
 from .fault_types import WARN, ZERO_WITHIN, Observation
@@ -57,13 +58,11 @@ def _turned(dtheta: float) -> Callable[[Odometry], Odometry]:
 # ---- 1, 2: the odometry source dies
 def run_future_then_dies(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
-        r.start_controller()
-        r.wait_phase("collecting", 10)
+        r.start_until("collecting", 10)
         r.stamp_offset_ns = 2_000_000_000
         future = time.monotonic()
         r.spin_for(1.0)
-        r.source = False
-        died = time.monotonic()
+        died = r.stop_source()
         end = r.spin_for(2.5)  # past the last sample's (future) stamp
         return r.observation(future, end, zero_from=died, future=future, died=died)
 
@@ -74,26 +73,23 @@ def check_future_then_dies(obs: Observation, m: dict[str, Any]) -> tuple[bool, s
     refused = next((c for c in obs.commands if c.received >= obs.facts["future"] and c.zero),
                    None)
     refused_s = refused.received - obs.facts["future"] if refused else math.nan
-    moving = moving_between(obs, died + ZERO_WITHIN)
-    passed = m["zero_s"] <= ZERO_WITHIN and not moving and bool(ahead)
+    stopped, stop_text = stops(obs, m, died)
+    passed = stopped and bool(ahead)
     return passed, (f"future stamps: zero after {refused_s:.3f} s, {quote(ahead)}; source "
-                    f"dead: zero after {m['zero_s']:.3f} s, {len(moving)} non-zero commands "
-                    f"later than {ZERO_WITHIN} s")
+                    f"dead: {stop_text}")
 
 
 def run_source_dies(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
-        r.start_controller()
-        r.wait_phase("collecting", 20)
-        r.source = False
-        died = time.monotonic()
+        r.start_until("collecting", 20)
+        died = r.stop_source()
         end = r.spin_for(1.5)
         return r.observation(died, end)
 
 
 def check_source_dies(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     old = find_message(messages_between(obs, obs.fault), "old (odom_timeout")
-    moving = moving_between(obs, obs.fault + ZERO_WITHIN)
+    stopped, stop_text = stops(obs, m, obs.fault)
     before = moving_between(obs, obs.fault - 0.5, obs.fault)
     # Every tick obeys odom_timeout: stopped with zero on older odometry, not on fresher.
     timeout_ms = 1e3 * load_controller_settings().odom_timeout
@@ -101,11 +97,9 @@ def check_source_dies(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     fresh = [t.record for t in obs.ticks if t.record.odom_age_ms <= timeout_ms]
     broken = (sum(r.phase != "stopped" or (r.u_v, r.u_omega) != (0.0, 0.0) for r in late)
               + sum(r.phase == "stopped" for r in fresh))
-    passed = (m["zero_s"] <= ZERO_WITHIN and not moving and bool(old) and bool(before)
-              and bool(late) and not broken)
-    return passed, (f"zero after {m['zero_s']:.3f} s, {len(moving)} non-zero commands later "
-                    f"than {ZERO_WITHIN} s, {quote(old)}; {len(late)} ticks on odometry older "
-                    f"than odom_timeout, {broken} ticks against it")
+    passed = stopped and bool(old) and bool(before) and bool(late) and not broken
+    return passed, (f"{stop_text}, {quote(old)}; {len(late)} ticks on odometry older than "
+                    f"odom_timeout, {broken} ticks against it")
 
 
 # ---- 3: a pose jump; a zero quaternion
@@ -116,8 +110,7 @@ may saturate, is over, so the second before the glitch is a fair baseline."""
 
 def run_pose_jump(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
-        r.start_controller()
-        r.wait_phase("tracking", SETTLED)
+        r.start_until("tracking", SETTLED)
         r.inject(_moved(100.0))
         fault = r.wait_injected()
         end = r.spin_for(1.0)
@@ -138,8 +131,7 @@ def check_pose_jump(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
 
 def run_zero_quaternion(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
-        r.start_controller()
-        r.wait_phase("tracking", SETTLED)
+        r.start_until("tracking", SETTLED)
         r.inject(*[_zero_quaternion] * 10)  # 0.2 s of it
         fault = r.wait_injected()
         r.spin_for(0.3)
@@ -159,8 +151,7 @@ def check_zero_quaternion(obs: Observation, m: dict[str, Any]) -> tuple[bool, st
 # ---- 4: a heading glitch
 def run_heading_glitch(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
-        r.start_controller()
-        r.wait_phase("tracking", SETTLED)
+        r.start_until("tracking", SETTLED)
         r.inject(_turned(2.0), _turned(4.0))
         fault = r.wait_injected()
         end = r.spin_for(1.5)
@@ -185,8 +176,7 @@ def check_heading_glitch(obs: Observation, m: dict[str, Any]) -> tuple[bool, str
 def run_rebased(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
         r.frame = (5.0, 0.0, 0.0)  # the robot starts at (5, 0) in its odometry frame
-        r.start_controller()
-        r.wait_phase("tracking", 20)
+        r.start_until("tracking", 20)
         before = robot_xy(r).tolist()
         r.rebase_to_origin()
         fault = time.monotonic()
@@ -220,13 +210,10 @@ def check_rebased(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
 # ---- 12: NaN odometry, SIGTERM, SIGKILL
 def run_nan_odometry(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
-        r.start_controller()
-        r.wait_phase("collecting", 10)
-        r.mutate = _nan_odometry
-        fault = time.monotonic()
+        r.start_until("collecting", 10)
+        fault = r.corrupt(_nan_odometry)
         r.spin_for(0.5)
-        r.mutate = None
-        cleared = time.monotonic()
+        cleared = r.corrupt(None)
         r.wait_phase("collecting", 10, timeout=10.0)
         return r.observation(fault, time.monotonic(), cleared=cleared)
 
@@ -234,14 +221,13 @@ def run_nan_odometry(log_dir: Path) -> Observation:
 def check_nan_odometry(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     cleared = obs.facts["cleared"]
     said = find_message(messages_between(obs, obs.fault, cleared + 0.1), "not finite")
-    held = moving_between(obs, obs.fault + ZERO_WITHIN, cleared)
+    stopped, stop_text = stops(obs, m, obs.fault, cleared)
     resumed = [t.record for t in obs.ticks if t.received > cleared + 0.1]
     moving = any(r.phase == "collecting" and r.u_v != 0.0 for r in resumed)
-    stopped = [t for t in obs.ticks if t.record.phase == "stopped"]
-    not_warn = sum(t.level != WARN for t in stopped)
-    late = sum(t.received > cleared + 0.1 for t in stopped)
-    passed = (m["zero_s"] <= ZERO_WITHIN and not held and bool(said) and moving
-              and bool(stopped) and not not_warn and not late)
-    return passed, (f"zero after {m['zero_s']:.3f} s, {quote(said)}, {len(held)} non-zero "
-                    f"commands while NaN; {len(stopped)} stopped ticks, {not_warn} not WARN, "
-                    f"{late} after the NaN ended; resumed collecting: {moving}")
+    stops_ = [t for t in obs.ticks if t.record.phase == "stopped"]
+    not_warn = sum(t.level != WARN for t in stops_)
+    late = sum(t.received > cleared + 0.1 for t in stops_)
+    passed = stopped and bool(said) and moving and bool(stops_) and not not_warn and not late
+    return passed, (f"{stop_text} while NaN, {quote(said)}; {len(stops_)} stopped ticks, "
+                    f"{not_warn} not WARN, {late} after the NaN ended; resumed collecting: "
+                    f"{moving}")

@@ -25,8 +25,7 @@ def run_huge_reference(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
         xy = np.column_stack([np.linspace(0.0, 10.0, HUGE_POSES), np.zeros(HUGE_POSES)])
         data = serialize_message(path_message(xy))  # before the run: building it takes a while
-        r.start_controller()
-        r.wait_phase("tracking", 10)
+        r.start_until("tracking", 10)
         fault = r.publish_reference(data)
         published = time.monotonic() - fault
         # Until the refusal is seen and ticks flow again (a stall ends), 30 s at most.
@@ -50,8 +49,7 @@ def check_huge_reference(obs: Observation, m: dict[str, Any]) -> tuple[bool, str
 # ---- 7, 8, 9: references
 def _offer(log_dir: Path, make: Callable[[Rig], PathMsg], watch: float = 1.5) -> Observation:
     with rig(log_dir) as r:
-        r.start_controller()
-        r.wait_phase("collecting", 10)
+        r.start_until("collecting", 10)
         fault = r.publish_reference(make(r))
         end = r.spin_for(watch)
         return r.observation(fault, end, zero_from=math.nan)
