@@ -16,7 +16,6 @@ from __future__ import annotations
 import itertools
 import os
 import subprocess
-import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -65,16 +64,14 @@ class RosSession(ProbeSession):
 
         Children named in ``alive`` must keep running (checked while waiting).
         """
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
+        def exited() -> bool:
             for name in alive:
                 if self.children[name].poll() is not None:
                     pytest.fail(f"{name} exited with {self.children[name].returncode}\n"
                                 f"{self.logs()}")
-        return predicate()
+            return False
+
+        return self.spin(predicate, timeout, 0.02, exited)
 
     def spin_for(self, seconds: float) -> None:
         """Spin the probe for ``seconds`` wall seconds (only where time itself is tested)."""

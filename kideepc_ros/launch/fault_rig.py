@@ -169,23 +169,18 @@ class Rig(ProbeSession):
                                            for s in subscriptions), timeout):
             raise ScenarioError("the controller's endpoints never appeared")
 
-    def _check_alive(self) -> None:
+    def _check_alive(self) -> bool:
         for name, process in self.children.items():
             if name not in self.expected_exit and process.poll() is not None:
                 tail = " | ".join(self.log(name).strip().splitlines()[-3:])
                 raise ScenarioError(f"{name} exited with {process.returncode}: {tail}")
+        return False
 
     # ------------------------------------------------------------------------ spinning
     def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
         """Spin the probe until ``predicate()`` or ``timeout`` wall seconds (a child that
         exits unexpectedly raises :class:`ScenarioError`)."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.005)
-            self._check_alive()
-        return predicate()
+        return self.spin(predicate, timeout, 0.005, self._check_alive)
 
     def spin_for(self, seconds: float) -> float:
         """Spin ``seconds``; the monotonic time at the end."""

@@ -67,15 +67,11 @@ class TickFollower(DomainNode):
     def wait(self, predicate: Callable[[], bool], timeout: float,
              children: dict[str, subprocess.Popen]) -> bool:
         """Spin until ``predicate()`` (True), ``timeout`` wall seconds or a child exits."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
+        def problem() -> bool:
             self.error = self._problem(children)
-            if self.error:
-                return False
-            self.executor.spin_once(timeout_sec=0.05)
-        return predicate()
+            return bool(self.error)
+
+        return self.spin(predicate, timeout, 0.05, problem)
 
     def follow(self, duration: float, sample_time: float,
                children: dict[str, subprocess.Popen], stall_timeout: float,

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import os
 import subprocess
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -35,6 +36,20 @@ class DomainNode:
         self.node = Node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+
+    def spin(self, predicate: Callable[[], bool], timeout: float, period: float,
+             give_up: Callable[[], bool]) -> bool:
+        """Spin until ``predicate()`` (True), ``give_up()`` (False; it may raise instead) or
+        ``timeout`` wall seconds (``predicate()`` then); each turn waits ``period`` s at most
+        for work."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            if give_up():
+                return False
+            self.executor.spin_once(timeout_sec=period)
+        return predicate()
 
     def leave(self) -> None:
         """Destroy the node, its executor and its context."""
