@@ -112,7 +112,7 @@ SCENARIOS: tuple[Scenario, ...] = (
              "cmd_timeout old in sim time, then steps on with zero", run_sigkill_sim_clock,
              check_sigkill_sim_clock),
     Scenario("sigint_no_clock", f"sim clock, no /clock (no tick): exit 0 within {EXIT_WITHIN:g} "
-             "s, a zero Twist, no traceback", run_no_clock_sigint, check_no_clock_sigint),
+             "s, 'zero command sent', no traceback", run_no_clock_sigint, check_no_clock_sigint),
     Scenario("sigterm_while_building", "SIGTERM while the solver is built: built, then shut "
              "down the normal way ('zero command sent'), exit 0, no traceback",
              run_sigterm_constructing, check_sigterm_constructing),

@@ -277,17 +277,22 @@ def run_no_clock_sigint(log_dir: Path) -> Observation:
         r.wait_configured()
         fault, code, exit_s = _signalled(r, "controller", signal.SIGINT)
         end = r.spin_for(0.3)
+        log = r.log("controller")
+        # The probe matching the controller's cmd_vel does not mean the controller has
+        # matched the probe yet: its zero Twist may reach no one, so the log is the measure.
         return r.observation(fault, end, exit=code, exit_s=exit_s, ticks=len(r.ticks),
-                             last_zero=bool(r.commands) and r.commands[-1].zero,
-                             traceback="Traceback" in r.log("controller"))
+                             zero_sent="zero command sent" in log,
+                             zero_received=bool(r.commands) and r.commands[-1].zero,
+                             traceback="Traceback" in log)
 
 
 def check_no_clock_sigint(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
     f = obs.facts
     passed = (f["exit"] == 0 and f["exit_s"] <= EXIT_WITHIN and f["ticks"] == 0
-              and f["last_zero"] and not f["traceback"])
+              and f["zero_sent"] and not f["traceback"])
     return passed, (f"{f['ticks']} ticks before it; exit {f['exit']} after {f['exit_s']:.2f} s, "
-                    f"last Twist zero: {f['last_zero']}, traceback: {f['traceback']}")
+                    f"'zero command sent': {f['zero_sent']} (received: {f['zero_received']}), "
+                    f"traceback: {f['traceback']}")
 
 
 SIM_CLOCK_ON = "switching use_sim_time on"
