@@ -5,7 +5,9 @@ fault from an in-process probe node that plays the robot (a simulated UGV driven
 ``cmd_vel`` it receives, odometry at 50 Hz): odometry that dies, is stamped in the future, is
 NaN, jumps, has a zero quaternion, is re-based; references that are huge, too fast, far
 away, in another frame or invalid; ``use_sim_time`` set at run time; bad parameters and
-params files; SIGTERM and SIGKILL. See ``kideepc_ros/launch/faults.py``.
+params files; SIGTERM and SIGKILL on a wall and on a sim clock, a signal with no clock or
+while the solver is built. See ``kideepc_ros/launch/faults.py`` (``test/test_nodes_faults.py``
+runs the same table; the committed matrix is ``docs/faults.md``).
 
 Writes ``DIR/faults.md`` and ``DIR/faults.json`` (one row per scenario: expected, observed,
 pass/fail, time from the fault to the first zero command, commands out of bounds, NaN
