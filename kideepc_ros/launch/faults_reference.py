@@ -15,7 +15,7 @@ from rclpy.serialization import serialize_message
 from ..core.params import load_controller_settings
 from .fault_measures import find_message, messages_between, quote
 from .fault_rig import Rig, path_message, rig, robot_xy
-from .fault_types import Observation
+from .fault_types import ERROR, WARN, Observation
 
 # ---- 6: a huge reference
 HUGE_POSES = 100_000
@@ -25,8 +25,7 @@ def run_huge_reference(log_dir: Path) -> Observation:
     with rig(log_dir) as r:
         xy = np.column_stack([np.linspace(0.0, 10.0, HUGE_POSES), np.zeros(HUGE_POSES)])
         data = serialize_message(path_message(xy))  # before the run: building it takes a while
-        r.start_controller()
-        r.wait_phase("tracking", 10)
+        r.start_until("tracking", 10)
         fault = r.publish_reference(data)
         published = time.monotonic() - fault
         # Until the refusal is seen and ticks flow again (a stall ends), 30 s at most.
@@ -38,7 +37,7 @@ def run_huge_reference(log_dir: Path) -> Observation:
 
 
 def check_huge_reference(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
-    error = find_message(messages_between(obs, obs.fault, level=2), "max_reference_poses")
+    error = find_message(messages_between(obs, obs.fault, level=ERROR), "max_reference_poses")
     tracking = sum(t.record.phase == "tracking" for t in obs.ticks if t.received >= obs.fault)
     stall_ok = m["stall_s"] < 2 * load_controller_settings().sample_time
     passed = bool(error) and stall_ok and tracking > 0
@@ -50,8 +49,7 @@ def check_huge_reference(obs: Observation, m: dict[str, Any]) -> tuple[bool, str
 # ---- 7, 8, 9: references
 def _offer(log_dir: Path, make: Callable[[Rig], PathMsg], watch: float = 1.5) -> Observation:
     with rig(log_dir) as r:
-        r.start_controller()
-        r.wait_phase("collecting", 10)
+        r.start_until("collecting", 10)
         fault = r.publish_reference(make(r))
         end = r.spin_for(watch)
         return r.observation(fault, end, zero_from=math.nan)
@@ -80,7 +78,7 @@ def run_far_reference(log_dir: Path) -> Observation:
 
 
 def check_far_reference(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
-    far = find_message(messages_between(obs, obs.fault, level=1), "m from the robot")
+    far = find_message(messages_between(obs, obs.fault, level=WARN), "m from the robot")
     return bool(far), f"WARN {quote(far)}"
 
 
@@ -92,7 +90,7 @@ def run_map_reference(log_dir: Path) -> Observation:
 
 
 def check_map_reference(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
-    error = find_message(messages_between(obs, obs.fault, level=2), "'map'")
+    error = find_message(messages_between(obs, obs.fault, level=ERROR), "'map'")
     followed = find_message(messages_between(obs, obs.fault), "following a")
     return bool(error) and not followed, f"ERROR {quote(error)}; followed: {bool(followed)}"
 
@@ -104,5 +102,5 @@ def run_nan_reference(log_dir: Path) -> Observation:
 
 
 def check_nan_reference(obs: Observation, m: dict[str, Any]) -> tuple[bool, str]:
-    error = find_message(messages_between(obs, obs.fault, level=2), "finite positions")
+    error = find_message(messages_between(obs, obs.fault, level=ERROR), "finite positions")
     return bool(error), f"ERROR {quote(error)}"
