@@ -45,6 +45,7 @@ class InputDisturbance:
         self._prediction: np.ndarray | None = None
         self._map: np.ndarray | None = None
         self._response: np.ndarray | None = None
+        self._first_inverse: np.ndarray | None = None
 
     def response(self, phi: np.ndarray) -> np.ndarray:
         """``S`` (predicted rows, 2): the predicted velocities' response to a unit
@@ -52,6 +53,8 @@ class InputDisturbance:
         if phi is not self._map:
             inputs = self.input_regressors
             self._response = phi[:, :inputs] @ np.tile(np.eye(N_INPUT), (inputs // N_INPUT, 1))
+            self._first_inverse = np.linalg.inv(self._response[:N_DYN]
+                                                + SENSITIVITY_RIDGE * np.eye(N_INPUT))
             self._map = phi
         return self._response
 
@@ -64,9 +67,11 @@ class InputDisturbance:
         if self._prediction is None:
             return
         error = np.asarray(measured, dtype=float) - self._prediction
-        first = self.response(phi)[:N_DYN]
-        step = np.linalg.solve(first + SENSITIVITY_RIDGE * np.eye(N_INPUT), error)
-        self.estimate = np.clip(self.estimate + self.gain * step, -self.limit, self.limit)
+        self.response(phi)  # the first step's inverse, for this map
+        updated = (self.estimate + self.gain * (self._first_inverse @ error)).tolist()
+        self.estimate = np.array([min(max(value, -limit), limit)  # two numbers: floats
+                                  for value, limit in zip(updated, self.limit.tolist(),
+                                                          strict=True)])
         self._prediction = None
 
     def predict(self, phi: np.ndarray, regressors: np.ndarray) -> None:
