@@ -352,3 +352,22 @@ def test_tick_work_is_split_into_wall_and_cpu_time(tracking):
         assert 0.0 < record.work_cpu_ms <= record.work_ms + 1.0
     assert busy.record.work_cpu_ms >= spent[0]  # the computation's CPU time is in it
     assert waiting.record.work_ms >= 20.0 and waiting.record.work_cpu_ms < 15.0  # asleep
+
+
+def test_the_velocity_fit_matches_least_squares_and_refuses_dependent_columns():
+    from kideepc_ros.core.odometry import _intercept
+
+    rng = np.random.default_rng(7)
+    for columns in (2, 3):
+        for _ in range(20):
+            t = np.sort(rng.uniform(-0.05, 0.05, 5))
+            design = np.column_stack([np.ones(5), t, np.maximum(0.0, t - 0.01)][:columns])
+            values = rng.standard_normal((5, 2))
+            expected, _, rank, _ = np.linalg.lstsq(design, values, rcond=None)
+            if rank < columns:  # every sample on one side of the bend: lstsq's rank check
+                assert _intercept(design, values) is None
+            else:
+                np.testing.assert_allclose(_intercept(design, values), expected[0], atol=1e-12)
+    repeated = np.column_stack([np.ones(3), np.full(3, 0.02), np.zeros(3)])
+    assert _intercept(repeated, np.ones((3, 2))) is None
+    assert _intercept(repeated[:, :2], np.ones((3, 2))) is None

@@ -153,12 +153,36 @@ def fitted(history: Sequence[OdomSample], when: float, widest: float, since: flo
         columns.append(np.maximum(0.0, t - (switch - when)))
     design = np.column_stack(columns)
     velocities = np.array([sample.state[3:] for sample in near])
-    # lstsq reports the rank it found (matrix_rank's tolerance): no second SVD for it.
-    coefficients, _, rank, _ = np.linalg.lstsq(design, velocities, rcond=None)
-    if rank < design.shape[1]:
-        return pose
-    pose[3:] = coefficients[0]
+    intercept = _intercept(design, velocities)
+    if intercept is not None:
+        pose[3:] = intercept
     return pose
+
+
+COLLINEAR = 1e-10
+"""A fit's columns count as dependent when ``det(G) / prod(diag(G))`` of their Gram matrix
+``G`` is below this (1 for orthogonal columns, 0 for dependent ones)."""
+
+
+def _intercept(design: np.ndarray, values: np.ndarray) -> np.ndarray | None:
+    """The first coefficient (2,) of the least-squares fit ``design c = values`` (n x 2 or
+    n x 3 columns, n x 2 values) by the normal equations solved in closed form, or None when
+    the columns are (nearly) dependent (:data:`COLLINEAR`). For these few small columns it
+    is several times cheaper than ``np.linalg.lstsq`` and exact to rounding."""
+    gram = (design.T @ design).tolist()
+    rhs = design.T @ values
+    if len(gram) == 2:
+        (a, b), (_, d) = gram
+        det = a * d - b * b
+        if not det > COLLINEAR * a * d:
+            return None
+        return (d * rhs[0] - b * rhs[1]) / det
+    (a, b, c), (_, e, f), (_, _, i) = gram
+    cofactors = (e * i - f * f, c * f - b * i, b * f - c * e)  # the first row of adj(G)
+    det = a * cofactors[0] + b * cofactors[1] + c * cofactors[2]
+    if not det > COLLINEAR * a * e * i:
+        return None
+    return (cofactors[0] * rhs[0] + cofactors[1] * rhs[1] + cofactors[2] * rhs[2]) / det
 
 
 def carried_forward(state: np.ndarray, seconds: float) -> np.ndarray:
