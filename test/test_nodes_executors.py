@@ -12,7 +12,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
-from kideepc_ros.nodes.common import AfterReady, NodeHost
+from kideepc_ros.nodes.common import AfterReady, NodeHost, info_callback
 
 KINDS = ("waitset", "events")
 
@@ -68,3 +68,15 @@ def test_info_callbacks_get_their_messages_under_the_events_executor(ros) -> Non
     publisher.publish(message)
     assert _spin(host, lambda: bool(received))
     assert received[0][0].linear.x == 0.25 and received[0][1] == {}
+
+
+def test_a_subscription_made_while_spun_by_the_events_executor_gets_its_messages(ros) -> None:
+    host = _host(ros, "events")
+    node = host.add(Node("info_later", context=ros.context))
+    received: list[dict] = []
+    node.create_subscription(Twist, "later", info_callback(node, lambda msg, info:
+                                                            received.append(info)), 10)
+    publisher = node.create_publisher(Twist, "later", 10)
+    assert _spin(host, lambda: publisher.get_subscription_count() >= 1)
+    publisher.publish(Twist())
+    assert _spin(host, lambda: bool(received)) and received[0] == {}

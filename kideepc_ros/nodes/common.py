@@ -227,6 +227,16 @@ def lifecycle_state(node: LifecycleNode) -> str:
     return node._state_machine.current_state[1]
 
 
+def info_callback(node: Node, callback: Callable[[Any, dict], None]) -> Callable:
+    """``callback(msg, info)`` as a subscription callback for ``node``'s executor: as it is
+    under a wait-set executor (or before the node is spun: :meth:`NodeHost.add` adapts it
+    then), message-only with an empty ``info`` under the events executor, which passes none
+    (a node configured again while spun there)."""
+    if node.executor is None or isinstance(node.executor, Executor):
+        return callback
+    return lambda msg: callback(msg, {})
+
+
 def _without_message_info(node: Node) -> None:
     """Give ``node``'s subscription callbacks that take ``(msg, info)`` an empty ``info``
     (its users fall back to what they do without it, e.g. the receipt time)."""

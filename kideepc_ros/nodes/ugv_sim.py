@@ -25,7 +25,14 @@ from rclpy.time import Time
 from ..core.config import SimSettings
 from ..core.plants import HeldCommand, make_plant
 from . import messages, realtime
-from .common import accept_writable, autostart, declare_settings, keep_use_sim_time, run_node
+from .common import (
+    accept_writable,
+    autostart,
+    declare_settings,
+    info_callback,
+    keep_use_sim_time,
+    run_node,
+)
 from .sim_steppers import LockstepPlant, RealTimePlant, plant_stepper
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
@@ -56,7 +63,8 @@ class UgvSimNode(LifecycleNode):
         self.command = HeldCommand(s.cmd_timeout)
         self.odom_pub = self.create_publisher(Odometry, "odom", 10)
         self.cmd_sub = self.create_subscription(messages.command_type(s.stamped_commands),
-                                                "cmd_vel", self._on_cmd, 10)
+                                                "cmd_vel", info_callback(self, self._on_cmd),
+                                                10)
         self.stepper = plant_stepper(self)
         if s.clock_mode == "wall":
             realtime.apply(self, s.realtime_priority)
