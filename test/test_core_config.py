@@ -22,6 +22,7 @@ from kideepc_ros.core.params import (
     load_controller_settings,
     load_settings,
     load_sim_settings,
+    load_yaml,
     read_params_file,
 )
 from kideepc_ros.core.render_params import params_file_text, render_params_yaml, yaml_value
@@ -177,3 +178,10 @@ def test_recorder_and_replay_defaults():
                                     wait_for_subscribers=0, prefix="/replay", topics=[])
     assert math.isclose(load_settings("recorder", overrides={"flush_period": 2}).flush_period,
                         2.0)
+
+
+def test_an_exponent_without_a_dot_is_a_number_as_rcl_reads_it(tmp_path):
+    path = tmp_path / "params.yaml"
+    path.write_text("controller:\n  ros__parameters:\n    lambda_alpha: 1e-7\n")
+    assert load_controller_settings(path).lambda_alpha == 1e-7
+    assert load_yaml("[1e-3, 2, .inf, abc, 1e5x]") == [1e-3, 2, math.inf, "abc", "1e5x"]

@@ -12,7 +12,6 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-import yaml
 from tqdm import tqdm
 
 from ..core.config import ConfigError, ControllerSettings, SimSettings, choices
@@ -20,7 +19,7 @@ from ..core.dimensions import path_options
 from ..core.disturbance import RATIO, UNDISTURBED, episodes, has_disturbance
 from ..core.experiment import PlantChange, run_closed_loop
 from ..core.metrics import recovery, summarize
-from ..core.params import load_controller_settings, load_sim_settings, read_params_file
+from ..core.params import load_controller_settings, load_sim_settings, load_yaml, read_params_file
 from ..core.reference import TimedPath, reference_from_path
 from ..core.trace import Trace
 from ..core.wall_clock import LOADED, TimingModel, run_wall_clock
@@ -124,7 +123,7 @@ def _assignments(items: list[str], option: str) -> dict:
         name, separator, value = item.partition("=")
         if not separator or not name.strip():
             raise ConfigError(f"{option}: {item!r} is not NAME=VALUE")
-        overrides[name.strip()] = yaml.safe_load(value)
+        overrides[name.strip()] = load_yaml(value)
     return overrides
 
 

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,26 @@ from .config import NODE_SETTINGS, ConfigError, ControllerSettings, SimSettings
 from .validation import from_mapping
 
 PACKAGE = "kideepc_ros"
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2's floats: ``1e-7`` (no dot) is a number, as rcl's
+    parameter parser reads it, not the string YAML 1.1 makes of it."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                    |[-+]?\.(?:inf|Inf|INF)
+                    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def load_yaml(text: str) -> Any:
+    """A YAML document (a params file, a ``--set`` value) as rcl reads it: YAML 1.2 floats."""
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
 
 
 def _flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -34,7 +55,7 @@ def read_params_file(path: str | os.PathLike, node_name: str) -> dict[str, Any]:
     """The ``ros__parameters`` of ``node_name`` (or ``/**``) in a ROS 2 params YAML file."""
     path = Path(path)
     try:
-        document = yaml.safe_load(path.read_text()) or {}
+        document = load_yaml(path.read_text()) or {}
     except (OSError, yaml.YAMLError) as error:
         raise ConfigError(f"cannot read parameter file {path}: {error}") from error
     for key in (node_name, f"/{node_name}", "/**"):
