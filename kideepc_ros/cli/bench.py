@@ -30,7 +30,14 @@ from ..core.params import load_controller_settings, load_sim_settings
 from ..report.comparison import json_safe
 from ..report.environment import machine_info
 from ..report.markdown import table
-from .common import HelpFormatter, no_progress, plain, positive_float, positive_int
+from .common import (
+    HelpFormatter,
+    no_progress,
+    non_negative_float,
+    plain,
+    positive_float,
+    positive_int,
+)
 
 # OSQP is left out of the defaults: at the paper's weights the condensed Hessian's condition
 # number is about 1e14 and OSQP failed half the steps at 50 ms each (measured); ask for it
@@ -62,6 +69,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "of all sweeps), e.g. --sweep data_length=150,300,600,1200 --sweep "
                         "horizon=30,60; invalid combinations are skipped and listed. Writes "
                         "sweep.png and the fitted growth exponent of the tick median in T")
+    parser.add_argument("--pace", type=non_negative_float, default=0.0, metavar="S",
+                        help="wall seconds from one step's start to the next, idle in "
+                        "between as under a node's timer (e.g. 0.05: 20 Hz); default 0: "
+                        "back to back. On a machine whose cores idle between ticks the "
+                        "paced step is the node's offline counterpart")
     parser.add_argument("--forms", default="reduced", metavar="F1,F2",
                         help="hankel_form(s) to run, comma-separated: reduced, full "
                         "(default reduced; NMPC has a single form)")
@@ -141,7 +153,8 @@ def run(args: argparse.Namespace) -> int:
         label = " ".join([method, solver, form] + [f"{k}={v}" for k, v in point])
         with tqdm(total=args.steps, desc=label,
                   unit="step", disable=no_progress(args), leave=False) as bar:
-            trace = run_closed_loop(config, plant, args.steps, progress=bar.update)
+            trace = run_closed_loop(config, plant, args.steps, progress=bar.update,
+                                    pace=args.pace)
         metrics = summarize(trace)
         tracked = trace.tracking()
         runs.append({
@@ -170,7 +183,8 @@ def run(args: argparse.Namespace) -> int:
                                                  - reference["mean_error_m"])
                 / reference["mean_error_m"],
             }
-    report = {"machine": machine_info(), "steps": args.steps, "runs": runs}
+    report = {"machine": machine_info(), "steps": args.steps, "pace_s": args.pace,
+              "runs": runs}
     if sweeps:
         report["sweeps"] = sweeps
         report["skipped"] = skipped
@@ -257,8 +271,10 @@ def markdown(report: dict) -> str:
     lines = [f"Machine: {machine['cores']} cores, {machine['cpu_model']}; Python "
              f"{machine['python']}, CasADi {versions['casadi']}, numpy {versions['numpy']}, "
              f"{blas.get('name')} {blas.get('version')} (kernel {blas.get('core')}, "
-             f"{blas.get('threads')} thread(s)). {report['steps']} tracking steps a run; "
-             "times in ms as median / p99 / max.", ""]
+             f"{blas.get('threads')} thread(s)). {report['steps']} tracking steps a run"
+             + (f", a step every {report['pace_s']:g} s (idle between)"
+                if report.get("pace_s") else "")
+             + "; times in ms as median / p99 / max.", ""]
 
     def fmt(t: dict) -> str:
         return f"{t['median']:.2f} / {t['p99']:.2f} / {t['max']:.1f}"

@@ -57,6 +57,8 @@ non_negative_int = _number(int, 0, strict=False)
 """An integer >= 0."""
 positive_float = _number(float, 0.0, strict=True)
 """A finite number > 0."""
+non_negative_float = _number(float, 0.0, strict=False)
+"""A finite number >= 0."""
 
 
 def no_progress(args: argparse.Namespace) -> bool:

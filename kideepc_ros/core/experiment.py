@@ -9,6 +9,7 @@ on a lock-stepped clock: each tick's odometry is stamped with the tick's time.
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -42,7 +43,7 @@ class PlantChange:
 def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, steps: int,
                     reference: TimedPath | None = None,
                     progress: Callable[[int], None] | None = None,
-                    plant_change: PlantChange | None = None) -> Trace:
+                    plant_change: PlantChange | None = None, pace: float = 0.0) -> Trace:
     """Collect T samples with the multi-sine, then track for ``steps`` steps.
 
     Args:
@@ -52,6 +53,9 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
         reference: optional reference path (default: the settings' built-in one).
         progress: called with 1 after every tracking step (e.g. a tqdm bar's ``update``).
         plant_change: a change of the plant's lags during tracking.
+        pace: wall seconds from one tick's start to the next (idle in between, as a node's
+            timer is); 0: back to back. A tick after idle time runs slower than in a tight
+            loop (its caches cold): this measures the tick at the node's cadence.
 
     Returns:
         The run's trace: every tick's record, with the true plant state as ``truth``.
@@ -66,7 +70,10 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
     truth: list[np.ndarray] = []
     collection: list[np.ndarray] = []
     tracked = 0
+    started = time.perf_counter()
     while tracked < steps:
+        if pace > 0.0:  # the timer's schedule: tick i at started + i pace
+            time.sleep(max(0.0, started + len(records) * pace - time.perf_counter()))
         now = len(records) * settings.sample_time
         supervisor.add_odometry(OdomSample(now, plant.measure(), now))
         output = supervisor.step(now)
