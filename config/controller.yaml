@@ -124,7 +124,7 @@ controller:
     odom_gap_tolerance: 0.15
     # wall: 20 Hz wall timer; sim: ROS time from /clock (set use_sim_time too). [string] unit: -; one of wall|sim
     clock_mode: wall
-    # wall clock: SCHED_FIFO priority of every thread once configured, so other work on the machine does not delay the ticks (as ros2_control's controller manager); WARN and normal priority where not permitted; 0: off (ours). [integer] unit: -; >= 0, <= 99
+    # SCHED_FIFO priority of every thread once configured, so other work on the machine does not delay the ticks (as ros2_control's controller manager); on both clocks, except in a lock-stepped fleet process; WARN and normal priority where not permitted; 0: off (ours). [integer] unit: -; >= 0, <= 99
     realtime_priority: 50
     # configure and activate at start-up (false: wait in 'unconfigured' for a lifecycle manager, as nav2's nodes do). [bool] unit: -
     autostart: true

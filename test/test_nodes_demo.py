@@ -34,3 +34,9 @@ def test_demo_sim_clock_short(tmp_path: Path) -> None:
     for name in ("controller", "ugv_sim"):
         assert (out / "logs" / f"{name}.log").is_file()
     assert "mean error" in result.stdout
+    # Lock-stepped, the controller alone runs at SCHED_FIFO (where this user may).
+    children = report["resources"]["children"]
+    may = subprocess.run([sys.executable, "-c", "import os; os.sched_setscheduler(0, "
+                          "os.SCHED_FIFO, os.sched_param(50))"], check=False).returncode == 0
+    assert children["controller"]["scheduling"] == ("SCHED_FIFO 50" if may else "SCHED_OTHER")
+    assert children["ugv_sim"]["scheduling"] == "SCHED_OTHER"

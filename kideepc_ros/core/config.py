@@ -225,9 +225,10 @@ class ControllerSettings:
                                       low=0.0, high=1.0, low_open=True, node_only=True)
     clock_mode: str = _spec("wall", "-", "wall: 20 Hz wall timer; sim: ROS time from /clock "
                             "(set use_sim_time too)", choices=("wall", "sim"), node_only=True)
-    realtime_priority: int = _spec(50, "-", "wall clock: SCHED_FIFO priority of every thread "
-                                   "once configured, so other work on the machine does not "
+    realtime_priority: int = _spec(50, "-", "SCHED_FIFO priority of every thread once "
+                                   "configured, so other work on the machine does not "
                                    "delay the ticks (as ros2_control's controller manager); "
+                                   "on both clocks, except in a lock-stepped fleet process; "
                                    "WARN and normal priority where not permitted; 0: off "
                                    "(ours)", low=0, high=99, node_only=True)
     autostart: bool = _spec(True, "-", "configure and activate at start-up (false: wait in "

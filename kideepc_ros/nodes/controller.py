@@ -111,7 +111,7 @@ class ControllerNode(LifecycleNode):
                            self.create_subscription(Path, "~/reference", self._on_reference,
                                                     10, raw=True)]
         freeze_heap()  # the built problem lives until cleanup: keep the collector off it
-        if not self.lockstep:
+        if not self.lockstep or realtime.lockstep_priority():
             realtime.apply(self, s.realtime_priority)
         return SUCCESS
 

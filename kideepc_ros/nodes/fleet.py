@@ -39,6 +39,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from ..core.config import ConfigError
+from . import realtime
 from .common import NodeHost, check_params_files, host_nodes
 from .controller import ControllerNode
 from .ugv_sim import UgvSimNode
@@ -195,6 +196,7 @@ def run(argv: list[str]) -> int:
     except ConfigError as error:
         print(f"[ERROR] invalid configuration: {error}", file=sys.stderr, flush=True)
         return 2
+    realtime.lockstep_priority(False)  # a lock-stepped fleet is busy: the normal policy
     return host_nodes([argv[0]], populate(fleet), _executor(fleet.threads, fleet.executor))
 
 

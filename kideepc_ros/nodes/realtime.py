@@ -10,15 +10,30 @@ the same for ``controller`` and ``ugv_sim`` (the simulated base stands for hardw
 other work on the computer would not slow down).
 
 Every thread gets the priority, not only the caller: the odometry arrives on DDS's receive
-threads, created when the node was, before this runs. Lock-stepped (sim-clock) runs keep the
-normal policy: ROS time waits for the controller there, and two FIFO processes stepping each
-other as fast as they can would starve the rest of the machine.
+threads, created when the node was, before this runs.
+
+Lock-stepped (sim-clock) runs raise the controller alone: ROS time waits for its command
+there, and at the normal policy the simulator it has just woken (and the recorder) preempted
+it mid-tick, half of its tick's wall time. It blocks between ticks, so it cannot take a core;
+the simulator keeps the normal policy, so the two never step each other at FIFO as fast as
+they can. A fleet process (several robots' controllers and simulators, busy as long as the
+run lasts) keeps the normal policy there (:func:`lockstep_priority`).
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+
+_LOCKSTEP_PRIORITY = [True]
+
+
+def lockstep_priority(allowed: bool | None = None) -> bool:
+    """Whether a lock-stepped controller of this process raises its priority (default
+    True); ``allowed`` sets it (the fleet process: False). Returns the setting."""
+    if allowed is not None:
+        _LOCKSTEP_PRIORITY[0] = allowed
+    return _LOCKSTEP_PRIORITY[0]
 
 
 def raise_priority(priority: int) -> str:
