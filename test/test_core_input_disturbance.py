@@ -48,6 +48,57 @@ def test_the_estimate_is_clipped_and_a_gap_leaves_it_alone():
     np.testing.assert_allclose(estimate.estimate, [0.1, -0.2])
 
 
+def _step(estimate, phi, state, u, plant_gain=None, saturated=False):
+    """One tick: predict, move the plant, correct; returns the new state. The plant is the
+    model with its input scaled by ``plant_gain`` (2,), or without one ice: no input moves
+    the robot, which coasts at its velocity."""
+    estimate.predict(phi, np.concatenate([u, state, [1.0]]))
+    if plant_gain is not None:
+        state = A * state + B * plant_gain * u
+    estimate.correct(state, phi, 1e-8, saturated)
+    return state
+
+
+GRIP = np.ones(2)
+
+
+def test_a_slide_holds_the_estimate_at_its_value_before_it_and_grip_releases_it():
+    """On ice no input moves the robot and the controller, the robot falling ever further
+    behind, asks for ever more: the errors grow however d moves (the estimate chases the
+    input), and without the anti-windup it ran to its limit."""
+    phi = _phi()
+    estimate = InputDisturbance(0.5, np.array([1.0, 1.0]), input_regressors=2)
+    state, u = np.zeros(2), np.array([0.3, -0.2])
+    for _ in range(20):  # grip: the model is exact
+        state = _step(estimate, phi, state, u, GRIP)
+    np.testing.assert_allclose(estimate.estimate, 0.0, atol=1e-9)
+    for k in range(40):  # ice
+        state = _step(estimate, phi, state, u + 0.0005 * k * k * np.sign(u))
+    assert estimate.held
+    np.testing.assert_allclose(estimate.estimate, 0.0, atol=0.01)  # not wound up
+    for _ in range(5):  # grip again: the model explains the plant, the estimate is free
+        state = _step(estimate, phi, state, u, GRIP)
+    assert not estimate.held
+    np.testing.assert_allclose(estimate.estimate, 0.0, atol=0.01)
+
+
+def test_a_held_estimate_learns_a_persistent_offset_once_the_inputs_can_take_it_up():
+    phi, gain = _phi(), np.array([0.8, 0.6])
+    estimate = InputDisturbance(0.5, np.array([1.0, 1.0]), input_regressors=2)
+    state, u = np.zeros(2), np.array([0.5, 0.4])
+    for _ in range(20):
+        state = _step(estimate, phi, state, u, GRIP)
+    for k in range(10):  # a slide holds it
+        state = _step(estimate, phi, state, u + 0.005 * k * k)
+    assert estimate.held
+    for _ in range(20):  # an offset, its error stationary, but the input at its bound
+        state = _step(estimate, phi, state, u, gain, saturated=True)
+    assert estimate.held
+    for _ in range(60):  # ... and inside its bounds: released, the offset learnt
+        state = _step(estimate, phi, state, u, gain)
+    assert not estimate.held
+    np.testing.assert_allclose(estimate.estimate, (gain - 1.0) * u, atol=1e-6)
+
 @pytest.mark.slow
 @pytest.mark.parametrize("plant", ("deadband_drag", "slip"))
 def test_offset_free_kideepc_closes_the_learnt_models_offset(plant):

@@ -375,7 +375,11 @@ class RecedingHorizonController:
         iterations = settings.gn_iterations if self._solved_once else settings.warmup_iterations
         disturbance = self._disturbance
         if disturbance is not None and self.problem.lifted.basis.phi is not None:
-            disturbance.correct(state[N_KIN:], self.problem.lifted.basis.phi)
+            applied = self.recent.inputs[-1].tolist()  # the input the error answers
+            saturated = any(value <= low or value >= high for value, low, high in zip(
+                applied, settings.u_min, settings.u_max, strict=True))
+            disturbance.correct(state[N_KIN:], self.problem.lifted.basis.phi,
+                                self.problem.lifted.basis.residual_variance, saturated)
         solution = self.solver.solve(self._w, data, iterations)
         plan = self._evaluate_plan(solution.w, solution.parameters) if solution.success else None
         solution, plan = self._settle(solution, plan, data)
