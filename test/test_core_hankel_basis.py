@@ -72,3 +72,57 @@ def test_on_noise_free_lti_data_both_fits_are_the_plant():
         r[-1] = 1.0
         np.testing.assert_allclose(predict(fitted(0.0, True), r), predict(fitted(0.0, False), r),
                                    atol=1e-6)
+
+
+def test_the_nested_causal_fit_with_one_factor_equals_one_solve_per_group():
+    basis = fitted(noise=0.02, causal=True)
+    assert basis._causal_order is not None  # each step's regressors contain the step before's
+    gram = basis.gram
+    g_rr, g_xr = gram[np.ix_(REGRESSORS, REGRESSORS)], gram[np.ix_(X_FUTURE, REGRESSORS)]
+    prior = np.random.default_rng(3).normal(size=g_xr.shape)
+    one_factor = basis._causal_fit(g_rr, g_xr, 0.1, prior)
+    basis._causal_order = None
+    per_group = basis._causal_fit(g_rr, g_xr, 0.1, prior)
+    np.testing.assert_allclose(one_factor, per_group, rtol=1e-9, atol=1e-12)
+    assert np.count_nonzero(~causal_mask() & (one_factor != 0.0)) == 0
+
+
+def test_sets_that_are_not_nested_have_no_common_order():
+    mask = np.array([[True, False, True], [False, True, True]])
+    basis = HankelBasis(1, 1, np.arange(1), 3, refresh=0, regressor_rows=np.arange(3),
+                        causal_mask=mask)
+    assert basis._causal_order is None
+
+
+def test_a_slide_marks_the_refresh_due_and_refresh_now_runs_it():
+    rng = np.random.default_rng(11)
+    window = SlidingWindow(200, M, 2 + M)
+    v = np.zeros(M)
+
+    def push() -> None:
+        nonlocal v
+        u = rng.uniform(-1.0, 1.0, M)
+        window.push(u, np.concatenate([np.zeros(2), v]))
+        v = v + 0.05 / np.array([0.3, 0.2]) * (u - v)
+
+    for _ in range(200):
+        push()
+    basis = HankelBasis(DEPTH, DEPTH, np.arange(2, 2 + M), REGRESSORS.size, refresh=3,
+                        gap=0.0, pinned_rows=np.concatenate([U_ROWS[: M * T_INI], [ONE]]),
+                        regressor_rows=REGRESSORS, causal_mask=causal_mask())
+    basis.update(window.inputs, window.states, window.count)
+    warm = rng.normal(size=REGRESSORS.size)
+    for slide in range(3):
+        version = basis.version
+        push()
+        _, warm = basis.update(window.inputs, window.states, window.count, warm)
+        assert basis.version == version  # a slide never replaces the basis itself
+        assert basis.refresh_due == (slide == 2)
+    old, g = basis.basis.copy(), basis.basis @ warm
+    changed, carried = basis.refresh_now(warm)
+    assert changed and basis.version == version + 1 and not basis.refresh_due
+    projection = basis.basis @ basis.basis.T
+    np.testing.assert_allclose(basis.basis @ carried, projection @ (old @ warm), atol=1e-12)
+    np.testing.assert_allclose(basis.basis @ carried, projection @ g, atol=1e-12)
+    changed, same = basis.refresh_now(carried)
+    assert not changed and same is carried  # nothing due any more

@@ -10,7 +10,7 @@ from kideepc_ros.core.odometry import OdomSample, carried_forward, fitted, inter
 from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.plants import make_plant
 from kideepc_ros.core.solvers import SolveResult
-from kideepc_ros.core.supervisor import Supervisor
+from kideepc_ros.core.supervisor import PE_RANK_TICKS, Supervisor
 from kideepc_ros.core.trace import Health, Phase
 
 TS = 0.05
@@ -155,6 +155,19 @@ def test_pe_rank_is_reported_on_tracking(tracking):
     output = _run(supervisor, plant, 1, ticks)[0]
     assert output.record.pe_required == 2 * supervisor.core.pe_order
     assert output.record.pe_rank == output.record.pe_required
+
+
+def test_the_periodic_pe_rank_runs_after_the_tick_the_next_record_shows_it(tracking):
+    supervisor, plant, ticks = tracking
+    calls = []
+    supervisor.core.pe_rank = lambda: calls.append(supervisor.ticks) or (len(calls), 99)
+    outputs = _run(supervisor, plant, PE_RANK_TICKS + 1, ticks)
+    assert len(calls) == 1  # due once in PE_RANK_TICKS ticks (the phase did not change)
+    due = next(i for i, o in enumerate(outputs) if o.record.pe_rank == 1) - 1
+    assert outputs[due].record.pe_required != 99  # the due tick's record: the old value
+    assert outputs[due + 1].record.pe_required == 99
+    assert outputs[due + 1].record.housekeeping_ms > 0.0  # timed apart, after that tick
+    assert outputs[due].record.housekeeping_ms == 0.0
 
 
 def test_a_heading_glitch_is_ignored_not_unwrapped_into_a_spin(tracking):

@@ -214,7 +214,9 @@ class RecedingHorizonController:
 
     # ------------------------------------------------------------------------------- step
     def step(self, state: np.ndarray, trusted: bool = True) -> StepResult:
-        """One sample time: record data, then collect, resync or solve.
+        """One sample time: record data, then collect, resync or solve. Once the command is
+        out, call :meth:`housekeeping` (the supervisor does): a basis refresh that came due
+        runs there.
 
         Args:
             state: measured ``[p_x, p_y, theta, v, omega]`` (5,); theta may be wrapped.
@@ -277,6 +279,20 @@ class RecedingHorizonController:
         self._pending = (result.u.copy(), state, trusted)
         result.work_time = time.perf_counter() - start
         return result
+
+    def housekeeping(self) -> bool:
+        """Work that can wait until the tick's command went out: a basis refresh that came
+        due at this tick's slide (the gap test, the refit; the next tick solves with the new
+        basis, the warm start carried into it). Returns whether there was any (the caller
+        times it)."""
+        lifted = self.problem.lifted
+        if lifted is None or not lifted.basis.refresh_due:
+            return False
+        changed, self._w = lifted.basis.refresh_now(self._w)
+        follow = getattr(self.solver, "follow_basis", None)
+        if changed and follow is not None:
+            follow()
+        return True
 
     def _record(self, u: np.ndarray, x: np.ndarray) -> None:
         """Push a pair into the data window (samples and Hankel columns), except, while

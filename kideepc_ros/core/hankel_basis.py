@@ -23,11 +23,12 @@ class HankelBasis:
     (applied lazily, in one matrix product when G is next needed).
 
     The basis ``B`` (rows x rank, orthonormal) is the leading eigenvectors of ``G``,
-    computed when it is first built and then every ``refresh`` slides (an
-    eigendecomposition, O(rows^3)), gated by ``gap``; with ``track`` a subspace-iteration
-    step follows G on every other slide. Between basis changes only the metric
-    ``M = B' G B`` follows the data, as ``M^-1`` by two Sherman-Morrison updates a slide
-    (O(rank^2)). With ``g = B z``::
+    computed when it is first built and then after every ``refresh`` slides (an
+    eigendecomposition, O(rows^3), gated by ``gap``; a slide marks it due and
+    :meth:`refresh_now` runs it, so that a controller can do it after its tick's command);
+    with ``track`` a subspace-iteration step follows G on every other slide. Between basis
+    changes only the metric ``M = B' G B`` follows the data, as ``M^-1`` by two
+    Sherman-Morrison updates a slide (O(rank^2)). With ``g = B z``::
 
         min ||alpha||^2  s.t.  B' D alpha = z    equals    z' M^-1 z,
 
@@ -93,18 +94,25 @@ class HankelBasis:
         self._count: int | None = None
         self._first: np.ndarray | None = None
         self._since_refresh = 0
+        self.refresh_due = False
+        """A gated refresh is due (``refresh`` slides since the last): :meth:`refresh_now`."""
         self._phi: np.ndarray | None = None
         self._ridge_rr = 0.0
         self.min_rank = rank
         """Fewest basis directions the regression keeps (the order estimate's floor)."""
         self.kept = rank
         """Basis directions kept: ``m L + n + 1`` with the order n estimated from the data."""
+        self.active_rank = rank
+        """Leading columns of :attr:`basis` that may be nonzero; the others are zero (the
+        directions the regression did not keep), so a solver may drop them: their
+        coordinates of z change nothing and their metric pins them at zero."""
         self.residual_variance = float("nan")
         """Per-row residual variance of the regression at its last fit from data."""
         self.causal_mask = None if causal_mask is None else np.asarray(causal_mask, bool)
         """Bool (predicted rows, regressor rows): the regressors each predicted row may use
         (None: every one)."""
         self._causal_groups = [] if self.causal_mask is None else _row_groups(self.causal_mask)
+        self._causal_order = _nested_order(self._causal_groups, rank)
         metric_kernel.warm_up()
 
     # ------------------------------------------------------------------------- data
@@ -208,17 +216,15 @@ class HankelBasis:
         old = self._first
         self._first = second
         self._since_refresh += 1
-        refresh = bool(self.refresh) and self._since_refresh >= self.refresh
-        # The warm start one sample on, in the rows of g (the basis may change below).
-        shifted = None if warm is None else self._shifted(self.basis @ warm)
-        if refresh or self.track:
+        self.refresh_due = bool(self.refresh) and self._since_refresh >= self.refresh
+        if self.track:
+            # The warm start one sample on, in the rows of g (the basis changes below).
+            shifted = None if warm is None else self._shifted(self.basis @ warm)
             self._pending.append((new, old))
             self._materialise()
-            changed = self._diagonalise(gated=True) if refresh else self._track()
-            if not changed:
-                self._recompute_metric()
+            changed = self._track()
             return changed, None if shifted is None else self.basis.T @ shifted
-        warm = None if shifted is None else shifted @ self.basis
+        warm = None if warm is None else self._shift_map @ warm  # B' S B z
         self._pending.append((new, old))
         if len(self._pending) >= self._MAX_PENDING:
             self._materialise()
@@ -229,12 +235,37 @@ class HankelBasis:
             self._recompute_metric()
         return False, warm
 
+    def refresh_now(self, warm: np.ndarray | None = None) -> tuple[bool, np.ndarray | None]:
+        """The gated refresh that came due at the last slide (:attr:`refresh_due`), if any:
+        the gap test and, when it passes, a new basis; when it does not, the metric is
+        recomputed from G (rounding of the Woodbury updates does not accumulate).
+
+        A slide only marks it due: the caller runs it when it has time, e.g. a controller
+        after the tick's command went out (the next tick solves with the new basis). It is
+        the one piece of the tick that grows with the basis' rows cubed.
+
+        Returns:
+            (the basis changed, ``warm`` (a decision z of the old basis) in the new one:
+            ``B' B_old z``).
+        """
+        if not self.refresh_due:
+            return False, warm
+        self.refresh_due = False
+        self._materialise()
+        old = self.basis
+        if not self._diagonalise(gated=True):
+            self._recompute_metric()
+            return False, warm
+        if warm is not None and old is not None and old.shape == self.basis.shape:
+            warm = self.basis.T @ (old @ warm)
+        return True, warm
+
     def _shifted(self, g: np.ndarray) -> np.ndarray:
-        """The prediction ``g`` (rows of D) one sample later: every block of samples moves
-        up by one, its last sample held; the affine 1 stays."""
+        """The prediction ``g`` (rows of D; or a matrix of such columns) one sample later:
+        every block of samples moves up by one, its last sample held; the affine 1 stays."""
         shifted = g.copy()
         n_x = self.x_columns.size
-        n_u = (g.size - 1 - self.x_depth * n_x) // self.u_depth
+        n_u = (g.shape[0] - 1 - self.x_depth * n_x) // self.u_depth
         for start, depth, width in ((0, self.u_depth, n_u),
                                     (self.u_depth * n_u, self.x_depth, n_x)):
             block = shifted[start:start + depth * width]
@@ -272,13 +303,20 @@ class HankelBasis:
         self.eigenvalues = eigenvalues
         self._ridge = self.METRIC_RIDGE * max(float(eigenvalues[0]), 1.0)
         metric_inverse = np.diag(1.0 / (np.maximum(eigenvalues, 0.0) + self._ridge))
+        active = self.kept if self.regressor_rows is not None else basis.shape[1]
         if self.pinned_rows is not None and self.pinned_rows.size:
             # Rotate within the span so that only the first k coordinates reach the pinned
-            # rows: B[pinned] Q = [R', 0]. The span, and so the problem, is unchanged.
-            q, _ = np.linalg.qr(basis[self.pinned_rows].T, mode="complete")
-            basis = basis @ q
-            metric_inverse = q.T @ metric_inverse @ q
+            # rows: B[pinned] Q = [R', 0]. The span, and so the problem, is unchanged. Only
+            # the active columns turn: the zero ones stay zero and last.
+            q, _ = np.linalg.qr(basis[self.pinned_rows, :active].T, mode="complete")
+            basis = basis.copy()
+            basis[:, :active] = basis[:, :active] @ q
+            metric_inverse[:active, :active] = q.T @ metric_inverse[:active, :active] @ q
+        self.active_rank = active
         self.basis = np.ascontiguousarray(basis)
+        # The warm start's shift in z between refreshes, B' S B (S: _shifted), one
+        # (rank x rank) product a slide instead of two with B and the shift of g.
+        self._shift_map = self.basis.T @ self._shifted(self.basis)
         self.metric_inverse = metric_inverse
         self.version += 1
 
@@ -329,16 +367,18 @@ class HankelBasis:
         others = np.setdiff1d(np.arange(self.rows), rows)
         g_rr = gram[np.ix_(rows, rows)]
         g_xr = gram[np.ix_(others, rows)]
-        values, vectors = np.linalg.eigh(g_rr)
-        values, vectors = values[::-1], vectors[:, ::-1]
-        values = np.maximum(values, 0.0)
-        target = g_xr @ vectors
-        if not (prior and self._phi is not None):
+        refit = not (prior and self._phi is not None)
+        if refit or self.causal_mask is None:  # the causal refit needs no eigenvectors
+            values, vectors = np.linalg.eigh(g_rr)
+            values, vectors = values[::-1], vectors[:, ::-1]
+            values = np.maximum(values, 0.0)
+        if refit:
             self._ridge_rr = self._noise_ridge(gram, others, g_xr, values, vectors)
         rho = self._ridge_rr
         if self.causal_mask is not None:
             phi = self._causal_fit(g_rr, g_xr, rho, self._phi if prior else None)
         else:
+            target = g_xr @ vectors
             if prior and self._phi is not None:
                 target = target + rho * (self._phi @ vectors)
             phi = (target / (values + rho)) @ vectors.T
@@ -369,6 +409,22 @@ class HankelBasis:
         wherever the data is noisy or nonlinear; this one cannot (causal SPC: Sader et al.,
         "Causality-informed data-driven predictive control", 2023)."""
         phi = np.zeros_like(g_xr)
+        order = self._causal_order
+        if order is not None:
+            # Nested sets (each step may use the inputs of the steps before it too): with the
+            # regressors in order, every set is a leading block of the same matrix, whose
+            # Cholesky factor is the leading block of one factor (one O(r^3) factorisation
+            # instead of one LU per set).
+            lhs = g_rr[np.ix_(order, order)] + rho * np.eye(order.size)
+            factor = np.linalg.cholesky(lhs)
+            for rows, allowed in self._causal_groups:
+                ordered = order[: allowed.size]
+                rhs = g_xr[np.ix_(rows, ordered)].T
+                if prior is not None:
+                    rhs = rhs + rho * prior[np.ix_(rows, ordered)].T
+                phi[np.ix_(rows, ordered)] = metric_kernel.leading_cholesky_solve(
+                    factor, allowed.size, np.ascontiguousarray(rhs)).T
+            return phi
         for rows, allowed in self._causal_groups:
             lhs = g_rr[np.ix_(allowed, allowed)] + rho * np.eye(allowed.size)
             rhs = g_xr[np.ix_(rows, allowed)].T
@@ -414,6 +470,21 @@ class HankelBasis:
         """``M^-1 = (B' G B + eps I)^-1`` from scratch (see :data:`METRIC_RIDGE`)."""
         values, vectors = np.linalg.eigh(self.basis.T @ self.gram @ self.basis)
         self.metric_inverse = (vectors / (np.maximum(values, 0.0) + self._ridge)) @ vectors.T
+
+
+def _nested_order(groups: list[tuple[list[int], np.ndarray]], size: int) -> np.ndarray | None:
+    """The regressors (0..size-1) ordered so that every group's allowed set is a prefix
+    (the most often allowed first), or None when the sets are not nested."""
+    if not groups:
+        return None
+    counts = np.zeros(size, dtype=int)
+    for _, allowed in groups:
+        counts[allowed] += 1
+    order = np.argsort(-counts, kind="stable")
+    for _, allowed in groups:
+        if not np.array_equal(np.sort(order[: allowed.size]), allowed):
+            return None
+    return order
 
 
 def _row_groups(mask: np.ndarray) -> list[tuple[list[int], np.ndarray]]:

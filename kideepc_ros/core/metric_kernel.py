@@ -1,8 +1,11 @@
-"""The basis slide's rank-two update of the metric inverse, compiled (numba).
+"""Compiled (numba) loops of :class:`~kideepc_ros.core.hankel_basis.HankelBasis`: the slide's
+rank-two update of the metric inverse, and the causal fit's solves with a leading block of
+one Cholesky factor.
 
 Why compiled: the Woodbury update is about 30 000 multiply-adds, but in numpy it took eight
 calls (two projections, the capacitance, its 2 x 2 inverse, the outer product). See
-:meth:`~kideepc_ros.core.hankel_basis.HankelBasis._slide`.
+:meth:`~kideepc_ros.core.hankel_basis.HankelBasis._slide`. numpy has no triangular solve
+(its ``solve`` factors the matrix again, O(a^3) for O(a^2) work).
 """
 
 from __future__ import annotations
@@ -58,6 +61,28 @@ def woodbury_slide(metric_inverse: np.ndarray, basis: np.ndarray, new: np.ndarra
     return True
 
 
+@njit(cache=True, fastmath=_FAST)
+def leading_cholesky_solve(factor: np.ndarray, size: int, rhs: np.ndarray) -> np.ndarray:
+    """``X`` (size, k) with ``L_a L_a' X = rhs``, ``L_a`` the leading ``size`` x ``size``
+    block of the lower Cholesky factor ``factor`` (that block is the factor of the matrix's
+    leading block); ``rhs`` (size, k). Forward then back substitution, O(size^2 k)."""
+    columns = rhs.shape[1]
+    out = np.empty((size, columns))
+    for c in range(columns):
+        for i in range(size):  # L y = b
+            total = rhs[i, c]
+            for q in range(i):
+                total -= factor[i, q] * out[q, c]
+            out[i, c] = total / factor[i, i]
+        for i in range(size - 1, -1, -1):  # L' x = y
+            total = out[i, c]
+            for q in range(i + 1, size):
+                total -= factor[q, i] * out[q, c]
+            out[i, c] = total / factor[i, i]
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) for the types the basis uses."""
     woodbury_slide(np.eye(2), np.eye(2), np.ones(2), np.zeros(2))
+    leading_cholesky_solve(np.eye(2), 1, np.ones((2, 1)))

@@ -70,10 +70,12 @@ def error_metrics(method: str, positions: np.ndarray, reference: np.ndarray, inp
 def summarize(trace: Trace, steps: int | None = None) -> dict[str, Any]:
     """The ``metrics.json`` record of a run, over its tracking ticks.
 
-    Keys: those of :func:`error_metrics`, plus ``work_ms``, ``work_cpu_ms`` and ``jitter_ms``
-    (tracking ticks, ms), the counters since start (deadline misses, stamp mismatches,
-    stopped ticks), the tick counts per phase, fallbacks, and the trace's notes and
-    excitation check.
+    Keys: those of :func:`error_metrics`, plus ``work_ms``, ``work_cpu_ms``, ``jitter_ms``
+    (tracking ticks, ms), ``housekeeping_ms`` and ``housekeeping_ticks`` (the work the
+    controller did after a tick closed, a basis refresh or the periodic PE rank: its timing
+    over the ticks that had any, and their number), the counters since start (deadline
+    misses, stamp mismatches, stopped ticks), the tick counts per phase, fallbacks, and
+    the trace's notes and excitation check.
 
     Args:
         trace: the run.
@@ -94,6 +96,9 @@ def summarize(trace: Trace, steps: int | None = None) -> dict[str, Any]:
     record["work_ms"] = timing_ms(tracked.work_time)
     record["work_cpu_ms"] = timing_ms(tracked.work_cpu_time)
     record["jitter_ms"] = timing_ms(tracked.jitter_time)
+    housekeeping = tracked.column("housekeeping_ms")[:, 0] if len(tracked) else np.zeros(0)
+    record["housekeeping_ms"] = timing_ms(1e-3 * housekeeping[housekeeping > 0.0])
+    record["housekeeping_ticks"] = int(np.sum(housekeeping > 0.0))
     record.update({name: trace.counter(name) for name in COUNTERS})
     record.update(ticks=len(trace), resync_ticks=trace.phase_count(Phase.RESYNC),
                   stopped_ticks=trace.phase_count(Phase.STOPPED),

@@ -27,7 +27,11 @@ class ReducedRtiSolver:
     ``B[con_rows]``, both fixed until the basis is refreshed, so their Hessian ``B_lin' B_lin``
     is formed once per refresh. Each iteration evaluates only the kinematic residual (3d) of the
     velocities ``x = B[nl_rows] z``, with its gradient and Hessian in z in closed form
-    (:class:`~kideepc_ros.core.pose_residual.PoseResidual`). Nothing here depends on T.
+    (:class:`~kideepc_ros.core.pose_residual.PoseResidual`). Nothing here depends on T. It
+    works on the basis's active columns only (``active_rank``: the regression keeps
+    ``m L + n + 1`` of its ``r`` directions, the others are zero): a zero column's coordinate
+    reaches no row of g, its metric holds it at zero, so dropping it changes nothing but the
+    cost (about (r'/r)^2).
 
     ``hessian``: ``exact`` takes ``J'J + sum_i r_i Hess(r_i)``, the true Hessian of
     ``1/2 ||r||^2``, whenever the QP's Hessian is then positive definite, else the
@@ -57,6 +61,8 @@ class ReducedRtiSolver:
         self.exact_hessian = hessian == "exact"
         self.exact_steps = 0
         """Iterations that took the exact Hessian (the others: Gauss-Newton)."""
+        # One QP of the full rank, built once; a basis with fewer active columns (see
+        # _use_basis) fills its leading block and pins the others to zero.
         qp_structure = {"h": ca.Sparsity.dense(rank, rank),
                         "a": ca.Sparsity.dense(n_con, rank)}
         self._qp_function, self._qp = make_conic(qp_solver, qp_structure)
@@ -66,11 +72,13 @@ class ReducedRtiSolver:
         self._qp_x = self._qp_function.name_out().index("x")
         self._qp.inputs[self._qp_in["lbx"]][:] = -np.inf
         self._qp.inputs[self._qp_in["ubx"]][:] = np.inf
+        self._qp_hessian = np.eye(rank)
+        self._qp_constraints = np.zeros((n_con, rank))
+        self._use_size(rank)
         self._version = -1
         self._scaled_offset = np.zeros(lifted.lin_rows.size)
         equal = problem.lbg == problem.ubg
         self._eq, self._in = np.flatnonzero(equal), np.flatnonzero(~equal)
-        self._step = np.zeros(rank)
         kkt_kernel.warm_up()
         self._pinned: np.ndarray | None = None
         self.line_search = True
@@ -101,16 +109,26 @@ class ReducedRtiSolver:
         return kkt_kernel.equality_step(hessian, gradient, self._pinned_inverse, lba, uba,
                                         self._eq, self._in, self._b_con_in, self._step)
 
+    def _use_size(self, size: int) -> None:
+        """Work on the first ``size`` coordinates of z (the basis's active columns)."""
+        self._size = size
+        self._step = np.zeros(size)
+        self._regulariser, self._base = np.empty((size, size)), np.empty((size, size))
+
     def _use_basis(self) -> None:
         lifted = self._lifted
-        basis = lifted.basis.basis
+        self._use_size(lifted.basis.active_rank)
+        basis = lifted.basis.basis[:, :self._size]
         self._b_nl = np.ascontiguousarray(basis[lifted.nl_rows])
         if self._pose is not None:
             self._pose.use_basis(self._b_nl)
         self._b_lin = basis[lifted.lin_rows] * lifted.lin_weights[:, None]
         self._h_lin = self._b_lin.T @ self._b_lin
         self._b_con = basis[lifted.con_rows]
-        self._qp.inputs[self._qp_in["a"]][:] = self._b_con.ravel(order="F")
+        self._qp_constraints[:, :self._size] = self._b_con
+        self._qp_constraints[:, self._size:] = 0.0
+        self._qp.inputs[self._qp_in["a"]][:] = self._qp_constraints.ravel(order="F")
+        self._qp_hessian[:] = np.eye(self._qp_hessian.shape[0])
         self._b_con_in = np.ascontiguousarray(self._b_con[self._in])
         # With the basis rotated for the pinned rows, B[eq] = [R', 0].
         k = self._eq.size
@@ -122,16 +140,25 @@ class ReducedRtiSolver:
             self._pinned_inverse = np.linalg.inv(self._pinned)
         self._version = lifted.basis.version
 
+    def follow_basis(self) -> None:
+        """Form the per-basis products now if the basis changed (else at the next solve)."""
+        if self._lifted.basis.version != self._version:
+            self._use_basis()
+
     def solve(self, w0: np.ndarray, data: StepData, iterations: int = 1) -> SolveResult:
         """Take ``iterations`` Gauss-Newton steps from ``w0`` on this step's ``data``."""
-        lifted, qp, pose = self._lifted, self._qp, self._pose
-        w = np.array(lifted.prepare(data, w0), dtype=float)
+        lifted, pose = self._lifted, self._pose
+        full = np.array(lifted.prepare(data, w0), dtype=float)
         if lifted.basis.version != self._version:
             self._use_basis()
+        size, qp = self._size, self._qp
+        w = full[:size].copy()  # the other coordinates reach no row of g: they stay zero
         problem = self.problem
         np.multiply(lifted.lin_weights, lifted.lin_offset, out=self._scaled_offset)
-        regulariser = lifted.lambda_alpha * lifted.basis.metric_inverse
-        base = self._h_lin + regulariser  # the Hessian of the affine rows and ||alpha||^2
+        regulariser = np.multiply(lifted.basis.metric_inverse[:size, :size],
+                                  lifted.lambda_alpha, out=self._regulariser)
+        # The Hessian of the affine rows and ||alpha||^2.
+        base = np.add(self._h_lin, regulariser, out=self._base)
         # Their gradient B_lin'(B_lin w - offset) + P w is base w - B_lin' offset.
         offset_gradient = self._b_lin.T @ self._scaled_offset
         h_in, g_in = qp.inputs[self._qp_in["h"]], qp.inputs[self._qp_in["g"]]
@@ -169,11 +196,13 @@ class ReducedRtiSolver:
                 step = self._step.copy()
                 status, success = "equality KKT, no bound active", True
             else:
-                h_in[:] = hessian.ravel()
-                g_in[:] = gradient
+                self._qp_hessian[:size, :size] = hessian
+                h_in[:] = self._qp_hessian.ravel()
+                g_in[:size] = gradient
+                g_in[size:] = 0.0
                 code = self._run_qp(qp)
                 stats = qp.stats()
-                step = qp.outputs[self._qp_x]
+                step = qp.outputs[self._qp_x][:size]
                 status = str(stats.get("return_status", code))
                 success = (code == 0 and bool(stats.get("success", False))
                            and bool(np.isfinite(step).all()))
@@ -187,7 +216,9 @@ class ReducedRtiSolver:
                 step = self._damped(w, step, regulariser, constraint, r_nl)
             elapsed += time.perf_counter() - start
             w = w + step
-        return SolveResult(w, success, status, iterations, elapsed, None, qp_elapsed)
+        full[:size] = w
+        full[size:] = 0.0
+        return SolveResult(full, success, status, iterations, elapsed, None, qp_elapsed)
 
     MERIT_PENALTY = 1e3
     """Weight of the constraint violation (1-norm) in the line search's merit function."""

@@ -109,6 +109,7 @@ class Supervisor:
         self._had_odom = False
         self._in_gap = False
         self.ticks = 0
+        self._housekeeping = 0.0  # s: the controller's work after the last tick closed
         self.stale_odom = 0
         self.stamp_mismatches = 0
         self.deadline_misses = 0
@@ -117,6 +118,7 @@ class Supervisor:
         self._pe = (0, self.core.pe_order * N_INPUT)
         self._pe_tick = -PE_RANK_TICKS
         self._pe_phase = ""
+        self._pe_due = False
         self._good: OdomSample | None = None  # the last accepted valid sample
         self._history: deque[OdomSample] = deque(maxlen=HISTORY)
         self._previous_tick: float | None = None
@@ -325,6 +327,7 @@ class Supervisor:
         message."""
         record, settings = output.record, self.settings
         work = time.perf_counter() - output.started if work_time is None else work_time
+        record.housekeeping_ms = 1e3 * self._housekeeping
         late = work > settings.sample_time
         self.deadline_misses += late
         self.ticks += 1
@@ -348,6 +351,14 @@ class Supervisor:
             output.message = f"collecting data {self.core.data.count}/{settings.data_length}"
         else:
             output.message = record.phase
+        # The tick is closed (its work measured, its command out): what can wait runs now,
+        # its time goes into the next tick's record.
+        started = time.perf_counter()
+        ran = self.core.housekeeping()
+        if self._pe_due:  # a diagnostic: the SVD of the input Hankel, about 0.5 ms
+            self._pe_rank_now(self._pe_phase)
+            ran = True
+        self._housekeeping = time.perf_counter() - started if ran else 0.0
         return output
 
     # ---------------------------------------------------------------------- the rules
@@ -391,13 +402,19 @@ class Supervisor:
         return []
 
     def _update_pe_rank(self, record: TickRecord) -> None:
-        """PE rank of the data window: when the phase changes, else every PE_RANK_TICKS."""
-        due = self.ticks - self._pe_tick >= PE_RANK_TICKS
-        if self.core.data.count and (due or record.phase != self._pe_phase):
-            self._pe = self.core.pe_rank()
-            self._pe_tick = self.ticks
-            self._pe_phase = record.phase
+        """PE rank of the data window: when the phase changes (in the tick: that record
+        shows it), else every PE_RANK_TICKS (after the tick, see :meth:`_pe_rank_now`:
+        the next record shows it)."""
+        if self.core.data.count:
+            if record.phase != self._pe_phase:
+                self._pe_rank_now(record.phase)
+            elif self.ticks - self._pe_tick >= PE_RANK_TICKS:
+                self._pe_due = True
         record.pe_rank, record.pe_required = self._pe
+
+    def _pe_rank_now(self, phase: str) -> None:
+        self._pe = self.core.pe_rank()
+        self._pe_tick, self._pe_phase, self._pe_due = self.ticks, phase, False
 
 
 def _fill(record: TickRecord, state: np.ndarray, result: StepResult) -> None:

@@ -91,6 +91,8 @@ class TickRecord:
         qp_ms: of which inside the QP solver (ms; IPOPT: the whole solve).
         work_ms: whole tick work (ms, wall clock: includes time the thread was not running).
         work_cpu_ms: CPU time the tick's thread spent in that work (ms).
+        housekeeping_ms: the controller's work after the previous tick closed, outside its
+            tick work (ms; a basis refresh, the periodic PE rank; 0 on most ticks).
         jitter_ms: tick start minus its scheduled time (ms).
         slack_norm: ||sigma|| of the initial window.
         disturbance_v, disturbance_omega: the estimated persistent input disturbance
@@ -127,6 +129,7 @@ class TickRecord:
     qp_ms: float = 0.0
     work_ms: float = 0.0
     work_cpu_ms: float = 0.0
+    housekeeping_ms: float = 0.0
     jitter_ms: float = 0.0
     slack_norm: float = 0.0
     disturbance_v: float = 0.0
@@ -143,12 +146,8 @@ class TickRecord:
 
     def to_values(self) -> list[tuple[str, str]]:
         """Key/value strings for ``DiagnosticStatus.values`` (floats with full precision)."""
-        out = []
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            out.append((f.name, repr(float(value)) if isinstance(value, float) else
-                        str(value)))
-        return out
+        return [(name, repr(float(value)) if isinstance(value, float) else str(value))
+                for name in _FIELD_NAMES for value in (getattr(self, name),)]
 
     @classmethod
     def from_values(cls, values: list[tuple[str, str]] | dict[str, str]) -> TickRecord:
@@ -169,6 +168,9 @@ class TickRecord:
                 kwargs[f.name] = text
         return cls(**kwargs)
 
+
+_FIELD_NAMES = tuple(f.name for f in dataclasses.fields(TickRecord))
+"""The record's fields in order (:meth:`TickRecord.to_values` runs every tick)."""
 
 COUNTERS = ("deadline_misses", "stamp_mismatches", "stale_odom", "off_grid", "skipped_ticks")
 """Counters since start carried by every record; a run's value is the largest seen."""
