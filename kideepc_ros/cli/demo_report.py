@@ -174,6 +174,8 @@ def single_table(report: dict[str, Any]) -> str:
         f"  solve time        {ms(report['solve_ms'])}",
         f"  tick work         {ms(report['work_ms'])} (tracking ticks)",
         f"    of it on the CPU {ms(report['work_cpu_ms'])}",
+        f"  after the tick    {ms(m['housekeeping_ms'])} on "
+        f"{m['housekeeping_ticks']} ticks (basis refreshes, PE rank; the command out)",
         f"  deadline misses   {report['deadline_misses']}",
         f"  stamp mismatches  {report['stamp_mismatches']}",
         f"  off the tick grid {report['metrics']['off_grid']} (kept out of the data window)",
@@ -190,4 +192,9 @@ def single_table(report: dict[str, Any]) -> str:
     lines.append(f"  verdict           {report.get('verdict', '?')}: {reasons}")
     lines.append(f"  report            {Path(report['logs']).parent / 'demo.json'}"
                  + (f"; bag {report['bag']}" if report["bag"] else ""))
+    if report["bag"] and report["tracking_ticks"]:
+        # The bag may hold a tick or two more: those the controller ran between the end of
+        # the run and its stop. Its first tracking ticks are the report's.
+        lines.append(f"  from the bag      kideepc analyze {report['bag']} --steps "
+                     f"{report['tracking_ticks']}")
     return "\n".join(lines)
