@@ -58,7 +58,9 @@ controller:
     x_dyn_min: [0.0, -1.0]
     # upper bound on (v, omega). [double[]] unit: m/s, rad/s
     x_dyn_max: [1.0, 1.0]
-    # mean of the multi-sine input (u_v, u_omega) during collection (ours: keeps v >= 0). [double[]] unit: -
+    # mean of the collection's u_v: reference_speed (the reference's mean speed, kept within [amplitude, u_max - amplitude] so that u_v >= 0; ours) or offset (excitation_offset[0]). [string] unit: -; one of reference_speed|offset
+    excitation_center: reference_speed
+    # mean of the multi-sine input (u_v, u_omega) during collection; u_v's only with excitation_center offset (ours: keeps v >= 0). [double[]] unit: -
     excitation_offset: [0.45, 0.0]
     # peak deviation of the multi-sine from its offset (ours). [double[]] unit: -; > 0.0
     excitation_amplitude: [0.35, 0.8]

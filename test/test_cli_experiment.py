@@ -31,7 +31,8 @@ def test_experiment_all_writes_metrics_plots_and_comparison(tmp_path):
     kideepc = json.loads((out / "kideepc" / "metrics.json").read_text())
     assert kideepc["solver_failures"] == 0 and kideepc["mean_error_m"] < 0.01
     assert kideepc["excitation"] == {"order": 37, "rank": 74, "required": 74,
-                                     "persistently_exciting": True}
+                                     "persistently_exciting": True,
+                                     "mean_input": [0.35, 0.0]}  # the 40 s loop's centre
     deepc = json.loads((out / "deepc" / "metrics.json").read_text())
     assert deepc["excitation"]["order"] == 40 and deepc["excitation"]["persistently_exciting"]
 

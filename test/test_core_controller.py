@@ -28,6 +28,29 @@ def test_kideepc_closed_loop_regression(kideepc_run):
     assert np.all(tracked.state[:, 3] >= -1e-9) and np.all(tracked.state[:, 3] <= 1.0)
 
 
+@pytest.mark.parametrize(("overrides", "centre"), [
+    ({}, 0.35),  # the 40 s loop's 0.305 m/s is below the amplitude: u_v stays >= 0
+    ({"reference_period": 20.0}, 0.6097),
+    ({"reference_period": 20.0, "excitation_center": "offset"}, 0.45),
+])
+def test_collection_is_centred_on_the_reference_speed(overrides, centre):
+    controller = RecedingHorizonController(load_controller_settings(overrides=overrides))
+    assert controller.excitation_offset[0] == pytest.approx(centre, abs=1e-4)
+    assert np.mean(controller.excitation[:, 0]) == pytest.approx(centre, abs=0.02)
+    assert controller.excitation[:, 0].min() >= -1e-12
+
+
+def test_excitation_amplitude_must_fit_beside_a_centred_collection():
+    from kideepc_ros.core.config import ConfigError
+
+    with pytest.raises(ConfigError, match="'excitation_amplitude'\\[0\\] = 0.6 must be <= 0.5"):
+        load_controller_settings(overrides={"excitation_amplitude": [0.6, 0.8]})
+    settings = load_controller_settings(overrides={"excitation_amplitude": [0.6, 0.8],
+                                                   "excitation_center": "offset",
+                                                   "excitation_offset": [0.4, 0.0]})
+    assert settings.excitation_center == "offset"
+
+
 @pytest.mark.slow  # over 10 s in the fast tier
 def test_nmpc_bound_and_deepc_run():
     nmpc = summarize(run_closed_loop(load_controller_settings(overrides={"method": "nmpc"}),

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from kideepc_ros.core.data import ColumnWindow, SlidingWindow, hankel, pe_rank
-from kideepc_ros.core.excitation import excitation_report, multisine
+from kideepc_ros.core.excitation import centred_offset, excitation_report, multisine
 
 
 def test_hankel_layout_matches_the_paper():
@@ -107,3 +107,17 @@ def test_hankel_basis_follows_the_sliding_window_incrementally():
         np.linalg.inv(first.T @ d @ d.T @ first + ridge * np.eye(first.shape[1])),
         rtol=1e-6, atol=1e-9)
     assert basis.rebuilds == 1
+
+
+def test_collection_centre_follows_the_reference_speed_within_the_bounds():
+    """u_v's mean is the reference's speed, kept where offset +- amplitude is >= 0 and <= u_max;
+    u_omega's stays the offset."""
+    offset, amplitude = np.array([0.45, 0.1]), np.array([0.35, 0.8])
+    low, high = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    for speed, centre in ((0.5, 0.5), (0.1, 0.35), (0.9, 0.65), (-0.2, 0.35)):
+        np.testing.assert_allclose(centred_offset(offset, amplitude, low, high, speed),
+                                   [centre, 0.1])
+    # A positive lower bound raises the floor with it.
+    np.testing.assert_allclose(
+        centred_offset(offset, amplitude, np.array([0.2, -1.0]), high, 0.3), [0.55, 0.1])
+

@@ -162,7 +162,10 @@ def test_waypoint_file_with_x_y_only_is_time_parametrised(tmp_path):
 def test_rectangle_from_its_corners_is_tracked_closely(method):
     from kideepc_ros.core.experiment import run_closed_loop
     from kideepc_ros.core.params import load_controller_settings, load_sim_settings
-    settings = load_controller_settings(overrides={"method": method})
+    # The collection is centred on the speed of the reference it is given: pinned here, so
+    # that the built-in reference's run below finds where the path's run starts.
+    settings = load_controller_settings(overrides={"method": method,
+                                                   "excitation_center": "offset"})
     plant = load_sim_settings()
     # A given path is used as-is in the odom frame: start it where tracking starts (the
     # collection is deterministic), first side along the robot's heading.
@@ -204,3 +207,16 @@ def test_stopping_path_brakes_waits_and_goes_on():
                       StoppingPath)
     assert not isinstance(builtin_reference("circle", [2.0, 1.0], 40.0, [10.0, 0.0]),
                           StoppingPath)
+
+
+def test_mean_speed_is_the_path_length_over_its_period():
+    # The Lissajous figure-eight's length by the arc-length integral of its analytic speed.
+    a, b, period = 2.0, 1.0, 40.0
+    t = np.linspace(0.0, period, 200001)
+    w = 2.0 * np.pi / period
+    speed = np.hypot(a * w * np.cos(w * t), 2.0 * b * w * np.cos(2.0 * w * t))
+    expected = np.trapezoid(speed, t) / period
+    assert figure_eight(a, b, period).mean_speed() == pytest.approx(expected, rel=1e-4)
+    assert figure_eight(a, b, period / 2).mean_speed() == pytest.approx(2.0 * expected, rel=1e-4)
+    stopping = builtin_reference("figure_eight", [a, b], period, [10.0, 5.0])
+    assert stopping.mean_speed() == pytest.approx(expected, rel=1e-4)  # between the stops

@@ -122,9 +122,14 @@ class ControllerSettings:
     u_max: list[float] = _spec([1.0, 1.0], "-", "upper input bound (u_v, u_omega)", length=2)
     x_dyn_min: list[float] = _spec([0.0, -1.0], "m/s, rad/s", "lower bound on (v, omega)", length=2)
     x_dyn_max: list[float] = _spec([1.0, 1.0], "m/s, rad/s", "upper bound on (v, omega)", length=2)
+    excitation_center: str = _spec("reference_speed", "-", "mean of the collection's u_v: "
+                                   "reference_speed (the reference's mean speed, kept within "
+                                   "[amplitude, u_max - amplitude] so that u_v >= 0; ours) or "
+                                   "offset (excitation_offset[0])",
+                                   choices=("reference_speed", "offset"))
     excitation_offset: list[float] = _spec([0.45, 0.0], "-", "mean of the multi-sine input "
-                                    "(u_v, u_omega) during collection (ours: keeps v >= 0)",
-                                    length=2)
+                                    "(u_v, u_omega) during collection; u_v's only with "
+                                    "excitation_center offset (ours: keeps v >= 0)", length=2)
     excitation_amplitude: list[float] = _spec([0.35, 0.8], "-", "peak deviation of the multi-sine "
                                        "from its offset (ours)", low=0.0, length=2,
                                        low_open=True)

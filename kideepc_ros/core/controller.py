@@ -22,7 +22,7 @@ from .builders import build_problem, build_solver
 from .config import ControllerSettings
 from .data import ColumnWindow, SlidingWindow, pe_rank
 from .dimensions import pe_order
-from .excitation import multisine
+from .excitation import centred_offset, multisine
 from .identification import ArxModel, fit_arx
 from .model import N_INPUT, N_KIN, N_STATE, wrap_angle
 from .problems import StepData, TrueModel
@@ -106,11 +106,6 @@ class RecedingHorizonController:
         self._disturbance = lifted.disturbance if lifted is not None else None
         self.build_time = time.perf_counter() - start
         """Wall time to build the problem and solver (s), paid once."""
-        order = pe_order(settings)
-        self.excitation = multisine(settings.data_length, np.array(settings.excitation_offset),
-                                    np.array(settings.excitation_amplitude), order,
-                                    settings.excitation_seed)
-        self.pe_order = order
         self.data = SlidingWindow(settings.data_length, N_INPUT, N_STATE)
         depth = self.problem.hankel_depth
         self.columns = (ColumnWindow(settings.data_length - depth + 1, depth, settings.window,
@@ -121,6 +116,18 @@ class RecedingHorizonController:
             settings.reference, settings.reference_size, settings.reference_period,
             settings.reference_stop)
         self._anchor = settings.reference_anchor == "robot" if reference is None else False
+        order = pe_order(settings)
+        self.excitation_offset = np.array(settings.excitation_offset, dtype=float)
+        """The collection's mean input (2,): see ``excitation_center``."""
+        if settings.excitation_center == "reference_speed":
+            self.excitation_offset = centred_offset(
+                self.excitation_offset, np.array(settings.excitation_amplitude),
+                np.array(settings.u_min), np.array(settings.u_max),
+                self._base_reference.mean_speed())
+        amplitude = np.array(settings.excitation_amplitude)
+        self.excitation = multisine(settings.data_length, self.excitation_offset, amplitude,
+                                    order, settings.excitation_seed)
+        self.pe_order = order
         self.reference: TimedPath | None = None
         self.phase = COLLECTING
         self.tracking_step = -1

@@ -50,6 +50,23 @@ def multisine(samples: int, offset: np.ndarray, amplitude: np.ndarray, order: in
     return signal
 
 
+def centred_offset(offset: np.ndarray, amplitude: np.ndarray, u_min: np.ndarray,
+                   u_max: np.ndarray, speed: float) -> np.ndarray:
+    """The collection's mean input (m,) with u_v at ``speed`` (m/s), the reference's mean.
+
+    A linear data model fitted around one speed is a local model there: a drive whose gain
+    changes with speed (slip, drag) is best learnt at the speed it will be driven at. u_v is
+    kept within ``[max(u_min, 0) + amplitude, u_max - amplitude]`` so that the multi-sine
+    never reverses and stays within the bounds; the other channels keep ``offset``. u_v is
+    a command: this assumes the drive's gain near 1, the data model learns the true one.
+    """
+    centred = np.array(offset, dtype=float)
+    low = max(float(u_min[0]), 0.0) + float(amplitude[0])
+    high = float(u_max[0]) - float(amplitude[0])
+    centred[0] = min(max(float(speed), low), high)
+    return centred
+
+
 def excitation_report(inputs: np.ndarray, order: int) -> dict[str, int | bool]:
     """PE check of ``inputs`` (T, m) for order K: rank of H_K(u) against m K."""
     rank = pe_rank(inputs, order)

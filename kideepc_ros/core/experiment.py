@@ -107,6 +107,8 @@ def run_trace(supervisor: Supervisor, records: list[TickRecord], truth: list[np.
     core = supervisor.core
     excitation = (excitation_report(np.array(collection), core.pe_order)
                   if len(collection) > core.pe_order else {})
+    if excitation:
+        excitation["mean_input"] = [round(float(x), 4) for x in core.excitation_offset]
     rank, required = core.pe_rank()
     window = {"order": core.pe_order, "rank": rank, "required": required,
               "persistently_exciting": rank >= required, "rest_skips": core.rest_skips}

@@ -84,6 +84,11 @@ class TimedPath:
         rotated = (self.xy - self.xy[0]) @ np.array([[c, s], [-s, c]])
         return TimedPath(self.times, rotated + pose[:2], self.heading + rotation, self.periodic)
 
+    def mean_speed(self) -> float:
+        """Path length over duration (m/s): the speed the robot keeps on average."""
+        length = float(np.linalg.norm(np.diff(self.xy, axis=0), axis=1).sum())
+        return length / self.duration
+
     def speed_range(self) -> dict[str, float]:
         """Min/max linear (m/s) and max |angular| (rad/s) speed along the path."""
         dt = np.diff(self.times)
@@ -165,6 +170,10 @@ class StoppingPath:
     def poses(self, t: np.ndarray | float) -> np.ndarray:
         """Reference poses at times ``t`` (s): (len(t), 3), or (3,) for a scalar."""
         return self.path.poses(self.path_time(t))
+
+    def mean_speed(self) -> float:
+        """The mean speed of ``path`` (m/s), the speed between stops."""
+        return self.path.mean_speed()
 
     def anchored(self, pose: np.ndarray) -> StoppingPath:
         """The same, with ``path`` anchored at ``pose`` (see :meth:`TimedPath.anchored`)."""

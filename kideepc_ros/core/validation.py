@@ -111,7 +111,16 @@ def validate(settings: Any) -> Any:
                     f"parameter 'hankel_rank' = {rank} must be <= {min(rows, columns)} "
                     f"(rows {rows}, columns {columns} of [H_u; H_x; 1'] for method "
                     f"'{settings.method}')")
+        if settings.excitation_center == "reference_speed":
+            floor = max(settings.u_min[0], 0.0)
+            if 2.0 * settings.excitation_amplitude[0] > settings.u_max[0] - floor:
+                raise ConfigError(
+                    f"parameter 'excitation_amplitude'[0] = {settings.excitation_amplitude[0]} "
+                    f"must be <= {(settings.u_max[0] - floor) / 2.0} with excitation_center "
+                    f"'reference_speed' (u_v within [{floor}, u_max = {settings.u_max[0]}])")
         for i in range(N_INPUT):
+            if i == 0 and settings.excitation_center == "reference_speed":
+                continue
             lo = settings.excitation_offset[i] - settings.excitation_amplitude[i]
             hi = settings.excitation_offset[i] + settings.excitation_amplitude[i]
             if lo < settings.u_min[i] or hi > settings.u_max[i]:
