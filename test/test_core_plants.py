@@ -161,3 +161,27 @@ def test_true_model_nmpc_leaves_the_deadband():
     true = summarize(run_closed_loop(
         load_controller_settings(overrides={"method": "nmpc", "nmpc_model": "true"}), sim, 400))
     assert true["solver_failures"] == 0 and true["mean_error_m"] < 0.01
+
+
+def first_fit_order(plant: str, noise: float, shift: int) -> int:
+    """The number of directions the data model keeps (m L + n + 1) after the collection,
+    the multi-sine started ``shift`` samples later (a circular shift: the same samples)."""
+    from kideepc_ros.core.controller import COLLECTING, RecedingHorizonController
+
+    controller = RecedingHorizonController(
+        load_controller_settings(overrides={"reference_period": 20.0}))
+    controller.excitation = np.roll(controller.excitation, shift, axis=0)
+    robot = make_plant(settings(plant, pose_noise_std=[noise] * 3, twist_noise_std=[noise] * 2))
+    while controller.phase == COLLECTING or controller.tracking_step < 0:
+        robot.step(controller.step(robot.measure()).u)
+    return controller.problem.lifted.basis.kept
+
+
+@pytest.mark.parametrize(("plant", "order"), [("lag", 2), ("second_order", 4)])
+def test_the_data_model_finds_the_drives_order_under_noise_whatever_the_phase(plant, order):
+    """m L + n + 1 = 70 + n + 1 directions, n the drive's order (2 channels). With 1 cm
+    noise the second-order drive's weakest mode held 1.8x the noise energy in one phase of
+    the collection: a margin of 4 dropped it (0.23 m tracking error instead of 0.011)."""
+    for shift in (0, 27, 75):
+        assert first_fit_order(plant, 0.0, shift) == 71 + order
+        assert first_fit_order(plant, 0.01, shift) == 71 + order

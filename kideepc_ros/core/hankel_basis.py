@@ -433,9 +433,13 @@ class HankelBasis:
             phi[np.ix_(rows, allowed)] = np.linalg.solve(lhs, rhs).T
         return phi
 
-    NOISE_MARGIN = 4.0
+    NOISE_MARGIN = 1.5
     """A direction of the regression's basis is kept when the data's energy in it exceeds
-    this many times the noise energy ``C s^2`` (see :meth:`_noise_ridge`)."""
+    this many times the noise energy ``C s^2`` (see :meth:`_noise_ridge`). The margin errs
+    towards keeping: a kept direction the data hardly excites is priced by the metric
+    (``z' M^-1 z``), a dropped one is a mode the model cannot predict. The unexcited
+    directions of noisy windows measured at most about 1x the noise energy
+    (``docs/plants.md``)."""
 
     REGRESSOR_FLOOR = 1e-9
     """Smallest ridge of the regression, relative to the regressors' largest eigenvalue."""
