@@ -120,4 +120,3 @@ def test_collection_centre_follows_the_reference_speed_within_the_bounds():
     # A positive lower bound raises the floor with it.
     np.testing.assert_allclose(
         centred_offset(offset, amplitude, np.array([0.2, -1.0]), high, 0.3), [0.55, 0.1])
-

@@ -4,6 +4,7 @@ the delay, and the true-model and identified NMPC built on them."""
 import numpy as np
 import pytest
 
+from kideepc_ros.core.controller import COLLECTING, RecedingHorizonController
 from kideepc_ros.core.experiment import run_closed_loop
 from kideepc_ros.core.identification import fit_arx
 from kideepc_ros.core.metrics import summarize
@@ -166,8 +167,6 @@ def test_true_model_nmpc_leaves_the_deadband():
 def first_fit_order(plant: str, noise: float, shift: int) -> int:
     """The number of directions the data model keeps (m L + n + 1) after the collection,
     the multi-sine started ``shift`` samples later (a circular shift: the same samples)."""
-    from kideepc_ros.core.controller import COLLECTING, RecedingHorizonController
-
     controller = RecedingHorizonController(
         load_controller_settings(overrides={"reference_period": 20.0}))
     controller.excitation = np.roll(controller.excitation, shift, axis=0)

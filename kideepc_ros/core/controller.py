@@ -117,14 +117,13 @@ class RecedingHorizonController:
             settings.reference_stop)
         self._anchor = settings.reference_anchor == "robot" if reference is None else False
         order = pe_order(settings)
+        amplitude = np.array(settings.excitation_amplitude)
         self.excitation_offset = np.array(settings.excitation_offset, dtype=float)
         """The collection's mean input (2,): see ``excitation_center``."""
         if settings.excitation_center == "reference_speed":
             self.excitation_offset = centred_offset(
-                self.excitation_offset, np.array(settings.excitation_amplitude),
-                np.array(settings.u_min), np.array(settings.u_max),
-                self._base_reference.mean_speed())
-        amplitude = np.array(settings.excitation_amplitude)
+                self.excitation_offset, amplitude, np.array(settings.u_min),
+                np.array(settings.u_max), self._base_reference.mean_speed())
         self.excitation = multisine(settings.data_length, self.excitation_offset, amplitude,
                                     order, settings.excitation_seed)
         self.pe_order = order
