@@ -50,6 +50,12 @@ def multisine(samples: int, offset: np.ndarray, amplitude: np.ndarray, order: in
     return signal
 
 
+def centre_range(amplitude: float, u_min: float, u_max: float) -> tuple[float, float]:
+    """Where u_v's centre may lie (low, high) so that ``centre +- amplitude`` is >= 0 and
+    within ``[u_min, u_max]``; empty (low > high) when the amplitude does not fit."""
+    return max(float(u_min), 0.0) + float(amplitude), float(u_max) - float(amplitude)
+
+
 def centred_offset(offset: np.ndarray, amplitude: np.ndarray, u_min: np.ndarray,
                    u_max: np.ndarray, speed: float) -> np.ndarray:
     """The collection's mean input (m,) with u_v at ``speed`` (m/s), the reference's mean.
@@ -61,8 +67,7 @@ def centred_offset(offset: np.ndarray, amplitude: np.ndarray, u_min: np.ndarray,
     a command: this assumes the drive's gain near 1, the data model learns the true one.
     """
     centred = np.array(offset, dtype=float)
-    low = max(float(u_min[0]), 0.0) + float(amplitude[0])
-    high = float(u_max[0]) - float(amplitude[0])
+    low, high = centre_range(amplitude[0], u_min[0], u_max[0])
     centred[0] = min(max(float(speed), low), high)
     return centred
 

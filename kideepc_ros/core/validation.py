@@ -13,6 +13,7 @@ from typing import Any
 
 from .config import ConfigError, ControllerSettings, SimSettings, field_specs
 from .dimensions import hankel_shape, min_data_length, reduced_rank
+from .excitation import centre_range
 from .model import N_DYN, N_INPUT
 
 
@@ -112,12 +113,14 @@ def validate(settings: Any) -> Any:
                     f"(rows {rows}, columns {columns} of [H_u; H_x; 1'] for method "
                     f"'{settings.method}')")
         if settings.excitation_center == "reference_speed":
-            floor = max(settings.u_min[0], 0.0)
-            if 2.0 * settings.excitation_amplitude[0] > settings.u_max[0] - floor:
+            amplitude = settings.excitation_amplitude[0]
+            low, high = centre_range(amplitude, settings.u_min[0], settings.u_max[0])
+            if low > high:
+                floor, ceiling = low - amplitude, high + amplitude  # the u_v range allowed
                 raise ConfigError(
-                    f"parameter 'excitation_amplitude'[0] = {settings.excitation_amplitude[0]} "
-                    f"must be <= {(settings.u_max[0] - floor) / 2.0} with excitation_center "
-                    f"'reference_speed' (u_v within [{floor}, u_max = {settings.u_max[0]}])")
+                    f"parameter 'excitation_amplitude'[0] = {amplitude} must be <= "
+                    f"{(ceiling - floor) / 2.0} with excitation_center 'reference_speed' "
+                    f"(u_v within [{floor}, u_max = {ceiling}])")
         for i in range(N_INPUT):
             if i == 0 and settings.excitation_center == "reference_speed":
                 continue
