@@ -40,6 +40,29 @@ def test_collection_is_centred_on_the_reference_speed(overrides, centre):
     assert controller.excitation[:, 0].min() >= -1e-12
 
 
+def test_collection_ends_at_the_speeds_the_reference_starts_at():
+    """The figure-eight starts straight at 0.44 m/s: the shifted collection's last T_ini
+    inputs average about that; unshifted (``none``) it is the seed's multi-sine as drawn."""
+    from kideepc_ros.core.excitation import multisine
+
+    shifted = RecedingHorizonController(load_controller_settings())
+    drawn = RecedingHorizonController(load_controller_settings(
+        overrides={"excitation_handover": "none"}))
+    settings = shifted.settings
+    np.testing.assert_array_equal(drawn.excitation, multisine(
+        settings.data_length, drawn.excitation_offset, np.array(settings.excitation_amplitude),
+        drawn.pe_order, settings.excitation_seed))
+    amplitude = np.array(settings.excitation_amplitude)
+
+    def distance(inputs):  # of the last T_ini inputs' mean from (0.444, 0), in amplitudes
+        return np.max(np.abs(inputs[-settings.t_ini:].mean(axis=0) - [0.444, 0.0]) / amplitude)
+
+    assert distance(shifted.excitation) < 0.12  # the nearest shift's 0.013 + the tolerance
+    assert distance(drawn.excitation) > 0.15
+    np.testing.assert_array_equal(np.sort(shifted.excitation, axis=0),
+                                  np.sort(drawn.excitation, axis=0))
+
+
 def test_excitation_amplitude_must_fit_beside_a_centred_collection():
     from kideepc_ros.core.config import ConfigError
 

@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 
 from kideepc_ros.core.data import ColumnWindow, SlidingWindow, hankel, pe_rank
-from kideepc_ros.core.excitation import centred_offset, excitation_report, multisine
+from kideepc_ros.core.excitation import (
+    HANDOVER_TOLERANCE,
+    centred_offset,
+    excitation_report,
+    handover_shift,
+    multisine,
+    pe_margin,
+)
 
 
 def test_hankel_layout_matches_the_paper():
@@ -120,3 +127,40 @@ def test_collection_centre_follows_the_reference_speed_within_the_bounds():
     # A positive lower bound raises the floor with it.
     np.testing.assert_allclose(
         centred_offset(offset, amplitude, np.array([0.2, -1.0]), high, 0.3), [0.55, 0.1])
+
+
+def test_handover_shift_ends_near_the_target_with_the_best_pe_margin():
+    """A circular shift (same samples, spectrum and PE rank) whose last 5 inputs average
+    within the tolerance of the nearest ending to the target, and of those the one whose
+    Hankel has the largest smallest singular value (brute force over all 150 shifts)."""
+    amplitude = np.array([0.35, 0.8])
+    u = multisine(150, np.array([0.35, 0.0]), amplitude, order=37, seed=1)
+    target = np.array([0.2, 0.3])  # no window of 5 averages it: nearest 0.2 amplitudes off
+    shifted = handover_shift(u, target, amplitude, 5, 37)
+    rolls = [np.roll(u, k, axis=0) for k in range(150)]
+    assert sum(np.array_equal(r, shifted) for r in rolls) == 1
+    np.testing.assert_allclose(np.abs(np.fft.rfft(shifted, axis=0)),
+                               np.abs(np.fft.rfft(u, axis=0)), atol=1e-9)
+    assert pe_rank(shifted, 37) == pe_rank(u, 37) == 74
+
+    def distance(x):
+        return np.max(np.abs(x[-5:].mean(axis=0) - target) / amplitude)
+
+    nearest = min(distance(r) for r in rolls)
+    assert distance(shifted) <= nearest + HANDOVER_TOLERANCE
+    candidates = [r for r in rolls if distance(r) <= nearest + HANDOVER_TOLERANCE]
+    assert 1 < len(candidates) < 150
+    margin = pe_margin(shifted, 37, amplitude)
+    assert margin == pytest.approx(max(pe_margin(r, 37, amplitude) for r in candidates))
+    assert distance(u) > nearest + HANDOVER_TOLERANCE  # unshifted, this seed ends far off
+
+
+def test_pe_margin_is_the_smallest_singular_value_of_the_scaled_hankel():
+    amplitude = np.array([0.35, 0.8])
+    u = multisine(150, np.array([0.35, 0.0]), amplitude, order=37, seed=1)
+    scaled = (u - u.mean(axis=0)) / amplitude
+    expected = np.linalg.svd(hankel(scaled, 37), compute_uv=False).min()
+    assert pe_margin(u, 37, amplitude) == pytest.approx(expected)
+    k = np.arange(150)
+    poor = np.column_stack([np.sin(0.3 * k), np.sin(0.7 * k)])  # 4 directions of 74
+    assert pe_margin(poor, 37, np.ones(2)) < 1e-6 * pe_margin(u, 37, amplitude)

@@ -110,10 +110,10 @@ def test_identification_finds_the_delay_and_the_lag():
 def test_true_model_nmpc_and_kideepc_track_plants_of_other_order(plant):
     """The true model is the bound; KiDeePC learns the plant's order from the data.
 
-    No divergence: after the first second the error stays within 5x its mean. The first
-    second is the handover from the collection (the figure-eight starts at its top speed,
-    0.44 m/s; the robot meets it at the collection's last speed, 0.27 m/s on the
-    second-order drive): bounded on its own."""
+    No divergence: the error stays within 5x its mean, the handover included (the
+    collection ends at about the figure-eight's initial 0.44 m/s, ``excitation_handover``);
+    drawn as the seed gives, the robot meets that start at 0.27 m/s on the second-order
+    drive, which peaks at 0.023 m in the first 0.2 s (over 5x the mean)."""
     sim = settings(plant)
     true = summarize(run_closed_loop(
         load_controller_settings(overrides={"method": "nmpc", "nmpc_model": "true"}), sim, 400))
@@ -122,10 +122,7 @@ def test_true_model_nmpc_and_kideepc_track_plants_of_other_order(plant):
     assert true["solver_failures"] == 0 and learnt["solver_failures"] == 0
     assert true["mean_error_m"] < 0.006
     assert learnt["mean_error_m"] < 1.25 * true["mean_error_m"]
-    tracked = trace.tracking()
-    settled = tracked.time - tracked.time[0] >= 1.0
-    assert tracked.errors[settled].max() < 5.0 * learnt["mean_error_m"]
-    assert tracked.errors[~settled].max() < 0.03
+    assert learnt["max_error_m"] < 5.0 * learnt["mean_error_m"]
 
 
 def test_kideepc_learns_the_slip_drive_at_the_speed_it_tracks():
@@ -134,13 +131,13 @@ def test_kideepc_learns_the_slip_drive_at_the_speed_it_tracks():
     sim = settings("slip")
     bound = summarize(run_closed_loop(
         load_controller_settings(overrides={"method": "nmpc", "nmpc_model": "true"}), sim,
-        400))["mean_error_m"]
-    centred = summarize(run_closed_loop(load_controller_settings(), sim, 400))
+        600))["mean_error_m"]
+    centred = summarize(run_closed_loop(load_controller_settings(), sim, 600))
     fixed = summarize(run_closed_loop(
-        load_controller_settings(overrides={"excitation_center": "offset"}), sim, 400))
+        load_controller_settings(overrides={"excitation_center": "offset"}), sim, 600))
     assert centred["solver_failures"] == 0
-    assert centred["mean_error_m"] < 1.25 * bound  # measured 1.20
-    assert fixed["mean_error_m"] > 1.3 * bound  # measured 1.38
+    assert centred["mean_error_m"] < 1.25 * bound  # 1.23 measured
+    assert fixed["mean_error_m"] > 1.3 * bound  # 1.47 measured
 
 
 def test_symbolic_deadband_is_smooth_and_close_outside_the_band():

@@ -8,6 +8,7 @@ from kideepc_ros.core.reference import (
     builtin_reference,
     circle,
     figure_eight,
+    initial_speeds,
     reference_from_path,
     time_parametrised_path,
 )
@@ -162,10 +163,11 @@ def test_waypoint_file_with_x_y_only_is_time_parametrised(tmp_path):
 def test_rectangle_from_its_corners_is_tracked_closely(method):
     from kideepc_ros.core.experiment import run_closed_loop
     from kideepc_ros.core.params import load_controller_settings, load_sim_settings
-    # The collection is centred on the speed of the reference it is given: pinned here, so
-    # that the built-in reference's run below finds where the path's run starts.
+    # The collection is centred on, and ends at, the speeds of the reference it is given:
+    # pinned here, so that the built-in reference's run below finds where the path's starts.
     settings = load_controller_settings(overrides={"method": method,
-                                                   "excitation_center": "offset"})
+                                                   "excitation_center": "offset",
+                                                   "excitation_handover": "none"})
     plant = load_sim_settings()
     # A given path is used as-is in the odom frame: start it where tracking starts (the
     # collection is deterministic), first side along the robot's heading.
@@ -220,3 +222,13 @@ def test_mean_speed_is_the_path_length_over_its_period():
     assert figure_eight(a, b, period / 2).mean_speed() == pytest.approx(2.0 * expected, rel=1e-4)
     stopping = builtin_reference("figure_eight", [a, b], period, [10.0, 5.0])
     assert stopping.mean_speed() == pytest.approx(expected, rel=1e-4)  # between the stops
+
+
+def test_initial_speeds_are_the_references_twist_at_its_start():
+    radius, period = 2.0, 40.0
+    np.testing.assert_allclose(initial_speeds(circle(radius, period), 0.05),
+                               [2.0 * np.pi * radius / period, 2.0 * np.pi / period], rtol=1e-3)
+    # The figure-eight starts at its crossing, straight, at |(a w, 2 b w)|.
+    w = 2.0 * np.pi / period
+    np.testing.assert_allclose(initial_speeds(figure_eight(2.0, 1.0, period), 0.05),
+                               [np.hypot(2.0 * w, 2.0 * w), 0.0], atol=2e-3)

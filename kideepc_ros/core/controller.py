@@ -22,11 +22,11 @@ from .builders import build_problem, build_solver
 from .config import ControllerSettings
 from .data import ColumnWindow, SlidingWindow, pe_rank
 from .dimensions import pe_order
-from .excitation import centred_offset, multisine
+from .excitation import centred_offset, handover_shift, multisine
 from .identification import ArxModel, fit_arx
 from .model import N_INPUT, N_KIN, N_STATE, wrap_angle
 from .problems import StepData, TrueModel
-from .reference import TimedPath, builtin_reference
+from .reference import TimedPath, builtin_reference, initial_speeds
 from .solvers import SolveResult
 from .trace import Phase
 
@@ -126,6 +126,10 @@ class RecedingHorizonController:
                 np.array(settings.u_max), self._base_reference.mean_speed())
         self.excitation = multisine(settings.data_length, self.excitation_offset, amplitude,
                                     order, settings.excitation_seed)
+        if settings.excitation_handover == "reference_start":
+            self.excitation = handover_shift(
+                self.excitation, initial_speeds(self._base_reference, settings.sample_time),
+                amplitude, settings.t_ini, order)
         self.pe_order = order
         self.reference: TimedPath | None = None
         self.phase = COLLECTING

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from .data import pe_rank
+from .data import hankel, pe_rank
 
 
 def multisine(samples: int, offset: np.ndarray, amplitude: np.ndarray, order: int,
@@ -70,6 +70,50 @@ def centred_offset(offset: np.ndarray, amplitude: np.ndarray, u_min: np.ndarray,
     low, high = centre_range(amplitude[0], u_min[0], u_max[0])
     centred[0] = min(max(float(speed), low), high)
     return centred
+
+
+HANDOVER_TOLERANCE = 0.1
+"""How far (in amplitudes, per channel) a shift's ending may be from the nearest one and
+still be a candidate of :func:`handover_shift`."""
+
+
+def pe_margin(inputs: np.ndarray, order: int, scale: np.ndarray) -> float:
+    """Smallest singular value of ``H_order`` of ``inputs`` (T, m), centred and divided by
+    ``scale`` (m,): how well the weakest input direction is excited, which bounds how much
+    measurement noise a least-squares fit on these data amplifies."""
+    centred = (inputs - inputs.mean(axis=0)) / np.asarray(scale, dtype=float)
+    return float(np.linalg.svd(hankel(centred, order), compute_uv=False)[-1])
+
+
+def handover_shift(signal: np.ndarray, target: np.ndarray, scale: np.ndarray, settle: int,
+                   order: int, tolerance: float = HANDOVER_TOLERANCE) -> np.ndarray:
+    """The periodic ``signal`` (T, m) shifted circularly to end near ``target`` (m,).
+
+    A multi-sine of harmonics of 1 / T is T-periodic, so a shift keeps its samples, its
+    spectrum and its PE rank; it moves where the collection ends and which windows form the
+    Hankel columns, and with them the data's :func:`pe_margin`, which ranges about 1.6x
+    over the shifts of one seed. A shift's distance is the largest over the channels of
+    ``|mean of its last settle samples - target|`` in amplitudes (``scale``, (m,)). The
+    candidates are the shifts within ``tolerance`` of the nearest; of them the one with the
+    largest margin of order ``order`` is returned: the nearest alone is often one of the
+    worst excited, and its data model amplifies measurement noise. Ending at the
+    reference's initial input hands the robot over to tracking at about the speed the
+    reference starts at.
+    """
+    signal = np.asarray(signal, dtype=float)
+    scale = np.asarray(scale, dtype=float)
+    samples = signal.shape[0]
+    settle = max(1, min(int(settle), samples))
+    wrapped = np.concatenate([signal, signal])
+    sums = np.vstack([np.zeros((1, signal.shape[1])), np.cumsum(wrapped, axis=0)])
+    target = np.asarray(target, dtype=float)
+    ends = np.arange(samples) + samples + 1  # past the ending sample j of each shift
+    means = (sums[ends] - sums[ends - settle]) / settle
+    distance = np.max(np.abs(means - target) / scale, axis=1)
+    candidates = np.flatnonzero(distance <= distance.min() + tolerance)
+    shifted = [np.roll(signal, samples - 1 - last, axis=0) for last in candidates]
+    margins = [pe_margin(candidate, order, scale) for candidate in shifted]
+    return shifted[int(np.argmax(margins))]
 
 
 def excitation_report(inputs: np.ndarray, order: int) -> dict[str, int | bool]:

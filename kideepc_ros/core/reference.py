@@ -180,6 +180,12 @@ class StoppingPath:
         return dataclasses.replace(self, path=self.path.anchored(pose))
 
 
+def initial_speeds(reference: TimedPath | StoppingPath, dt: float) -> np.ndarray:
+    """The reference's (v, omega) over its first ``dt`` seconds (m/s, rad/s), shape (2,)."""
+    start, end = reference.poses(np.array([0.0, dt]))
+    return np.array([np.hypot(*(end[:2] - start[:2])), end[2] - start[2]]) / dt
+
+
 def builtin_reference(kind: str, size: list[float], period: float,
                       stop: list[float] | None = None) -> TimedPath | StoppingPath:
     """The reference named by the ``reference`` parameter, with the ``reference_stop``
