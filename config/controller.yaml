@@ -60,7 +60,7 @@ controller:
     x_dyn_max: [1.0, 1.0]
     # mean of the collection's u_v: reference_speed (the reference's mean speed, kept within [amplitude, u_max - amplitude] so that u_v >= 0; ours) or offset (excitation_offset[0]). [string] unit: -; one of reference_speed|offset
     excitation_center: reference_speed
-    # where the collection ends: reference_start (the periodic multi-sine shifted so that its last T_ini inputs average the reference's initial (v, omega); ours) or none (as the seed gives). [string] unit: -; one of reference_start|none
+    # where the collection ends: reference_start (the periodic multi-sine shifted so that its last T_ini inputs average about the reference's initial (v, omega), the best-excited such shift; ours) or none (as the seed gives). [string] unit: -; one of reference_start|none
     excitation_handover: reference_start
     # mean of the multi-sine input (u_v, u_omega) during collection; u_v's only with excitation_center offset (ours: keeps v >= 0). [double[]] unit: -
     excitation_offset: [0.45, 0.0]

@@ -129,8 +129,9 @@ class ControllerSettings:
                                    choices=("reference_speed", "offset"))
     excitation_handover: str = _spec("reference_start", "-", "where the collection ends: "
                                      "reference_start (the periodic multi-sine shifted so "
-                                     "that its last T_ini inputs average the reference's "
-                                     "initial (v, omega); ours) or none (as the seed gives)",
+                                     "that its last T_ini inputs average about the "
+                                     "reference's initial (v, omega), the best-excited such "
+                                     "shift; ours) or none (as the seed gives)",
                                      choices=("reference_start", "none"))
     excitation_offset: list[float] = _spec([0.45, 0.0], "-", "mean of the multi-sine input "
                                     "(u_v, u_omega) during collection; u_v's only with "

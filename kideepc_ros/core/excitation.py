@@ -91,14 +91,13 @@ def handover_shift(signal: np.ndarray, target: np.ndarray, scale: np.ndarray, se
 
     A multi-sine of harmonics of 1 / T is T-periodic, so a shift keeps its samples, its
     spectrum and its PE rank; it moves where the collection ends and which windows form the
-    Hankel columns, and with them the data's :func:`pe_margin`, which ranges about 1.6x
-    over the shifts of one seed. A shift's distance is the largest over the channels of
-    ``|mean of its last settle samples - target|`` in amplitudes (``scale``, (m,)). The
-    candidates are the shifts within ``tolerance`` of the nearest; of them the one with the
-    largest margin of order ``order`` is returned: the nearest alone is often one of the
-    worst excited, and its data model amplifies measurement noise. Ending at the
-    reference's initial input hands the robot over to tracking at about the speed the
-    reference starts at.
+    Hankel columns, and with them the data's :func:`pe_margin`. A shift's distance is the
+    largest over the channels of ``|mean of its last settle samples - target|`` in
+    amplitudes (``scale``, (m,)). The candidates are the shifts within ``tolerance`` of the
+    nearest; of them the one with the largest margin of order ``order`` is returned: the
+    nearest alone can be among the worst excited, and a data model fitted to it amplifies
+    measurement noise. Ending at the reference's initial input hands the robot over to
+    tracking at about the speed the reference starts at.
     """
     signal = np.asarray(signal, dtype=float)
     scale = np.asarray(scale, dtype=float)
