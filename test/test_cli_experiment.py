@@ -138,3 +138,13 @@ def test_bench_sweep_fits_growth_and_plots(tmp_path):
     assert all(np.isfinite(g["exponent"]) for g in growth.values())
     assert (out / "sweep.png").stat().st_size > 10_000
     assert "exponent" in (out / "bench.md").read_text()
+
+
+def test_bench_paced_with_a_busy_wait_says_so(tmp_path):
+    out = tmp_path / "spin"
+    assert main(["bench", "--steps", "5", "--methods", "nmpc", "--solvers", "rti/daqp",
+                 "--pace", "0.01", "--pace-wait", "spin", "--out", str(out),
+                 "--no-progress"]) == 0
+    report = json.loads((out / "bench.json").read_text())
+    assert report["pace_s"] == 0.01 and report["pace_wait"] == "spin"
+    assert "a step every 0.01 s (a busy wait between)" in (out / "bench.md").read_text()

@@ -74,6 +74,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "between as under a node's timer (e.g. 0.05: 20 Hz); default 0: "
                         "back to back. On a machine whose cores idle between ticks the "
                         "paced step is the node's offline counterpart")
+    parser.add_argument("--pace-wait", choices=("sleep", "spin"), default="sleep",
+                        help="how the time between paced steps passes: sleep (the core "
+                        "may idle, as under a timer) or spin (a busy wait, the core never "
+                        "idles); default sleep")
     parser.add_argument("--forms", default="reduced", metavar="F1,F2",
                         help="hankel_form(s) to run, comma-separated: reduced, full "
                         "(default reduced; NMPC has a single form)")
@@ -154,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
         with tqdm(total=args.steps, desc=label,
                   unit="step", disable=no_progress(args), leave=False) as bar:
             trace = run_closed_loop(config, plant, args.steps, progress=bar.update,
-                                    pace=args.pace)
+                                    pace=args.pace, pace_wait=args.pace_wait)
         metrics = summarize(trace)
         tracked = trace.tracking()
         runs.append({
@@ -184,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
                 / reference["mean_error_m"],
             }
     report = {"machine": machine_info(), "steps": args.steps, "pace_s": args.pace,
-              "runs": runs}
+              "pace_wait": args.pace_wait if args.pace else None, "runs": runs}
     if sweeps:
         report["sweeps"] = sweeps
         report["skipped"] = skipped
@@ -272,8 +276,9 @@ def markdown(report: dict) -> str:
              f"{machine['python']}, CasADi {versions['casadi']}, numpy {versions['numpy']}, "
              f"{blas.get('name')} {blas.get('version')} (kernel {blas.get('core')}, "
              f"{blas.get('threads')} thread(s)). {report['steps']} tracking steps a run"
-             + (f", a step every {report['pace_s']:g} s (idle between)"
-                if report.get("pace_s") else "")
+             + (f", a step every {report['pace_s']:g} s ("
+                + ("a busy wait" if report.get("pace_wait") == "spin" else "idle")
+                + " between)" if report.get("pace_s") else "")
              + "; times in ms as median / p99 / max.", ""]
 
     def fmt(t: dict) -> str:

@@ -43,7 +43,8 @@ class PlantChange:
 def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, steps: int,
                     reference: TimedPath | None = None,
                     progress: Callable[[int], None] | None = None,
-                    plant_change: PlantChange | None = None, pace: float = 0.0) -> Trace:
+                    plant_change: PlantChange | None = None, pace: float = 0.0,
+                    pace_wait: str = "sleep") -> Trace:
     """Collect T samples with the multi-sine, then track for ``steps`` steps.
 
     Args:
@@ -56,10 +57,15 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
         pace: wall seconds from one tick's start to the next (idle in between, as a node's
             timer is); 0: back to back. A tick after idle time runs slower than in a tight
             loop (its caches cold): this measures the tick at the node's cadence.
+        pace_wait: how the time between paced ticks passes: ``sleep`` (the core may idle,
+            as under a node's timer) or ``spin`` (a busy wait: the core never idles, which
+            tells an idle-state wake-up apart from what the gap itself costs).
 
     Returns:
         The run's trace: every tick's record, with the true plant state as ``truth``.
     """
+    if pace_wait not in ("sleep", "spin"):
+        raise ValueError(f"pace_wait must be 'sleep' or 'spin', not {pace_wait!r}")
     if settings.kinematics == "auto":  # the analytic plants are Euler-stepped, as the paper's
         settings = dataclasses.replace(settings, kinematics=(
             "trapezoidal" if plant_settings.plant == "mujoco" else "euler"))
@@ -73,7 +79,12 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
     started = time.perf_counter()
     while tracked < steps:
         if pace > 0.0:  # the timer's schedule: tick i at started + i pace
-            time.sleep(max(0.0, started + len(records) * pace - time.perf_counter()))
+            due = started + len(records) * pace
+            if pace_wait == "spin":
+                while time.perf_counter() < due:
+                    pass
+            else:
+                time.sleep(max(0.0, due - time.perf_counter()))
         now = len(records) * settings.sample_time
         supervisor.add_odometry(OdomSample(now, plant.measure(), now))
         output = supervisor.step(now)
