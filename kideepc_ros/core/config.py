@@ -116,8 +116,19 @@ class ControllerSettings:
                                     "that makes the data model offset-free (0: none)",
                                     low=0.0, high=1.0)
     lambda_sigma: float = _spec(30.0, "-", "penalty of the slack sigma (ours; the paper's "
-                                "1e6 makes the initial window fit measurement noise exactly)",
+                                "1e6 makes the initial window fit measurement noise exactly); "
+                                "reduced KiDeePC: its weight where the data model's residual "
+                                "variance is lambda_sigma_variance or more",
                                 low=0.0, low_open=True)
+    lambda_sigma_max: float = _spec(1000.0, "-", "reduced KiDeePC, regression basis: the "
+                                    "slack's weight is lambda_sigma lambda_sigma_variance / s2 "
+                                    "(s2 the data model's residual variance), kept within "
+                                    "[lambda_sigma, this]; equal to lambda_sigma: fixed (ours)",
+                                    low=0.0, low_open=True)
+    lambda_sigma_variance: float = _spec(1.2e-4, "(m/s)^2", "reduced KiDeePC: the residual "
+                                         "variance at and above which the slack's weight is "
+                                         "lambda_sigma (about that of 1 cm / 0.01 odometry "
+                                         "noise; ours)", low=0.0, low_open=True)
     u_min: list[float] = _spec([-1.0, -1.0], "-", "lower input bound (u_v, u_omega)", length=2)
     u_max: list[float] = _spec([1.0, 1.0], "-", "upper input bound (u_v, u_omega)", length=2)
     x_dyn_min: list[float] = _spec([0.0, -1.0], "m/s, rad/s", "lower bound on (v, omega)", length=2)

@@ -213,12 +213,44 @@ def hankel_bounds(settings: ControllerSettings) -> tuple[np.ndarray, np.ndarray]
 
 
 @dataclass
+class SlackWeight:
+    """The slack's weight sized by the data's noise (reduced KiDeePC).
+
+    The initial window's fit should average measurement noise but be exact where there is
+    none: the weight is ``floor variance / s2`` kept within ``[floor, ceiling]``, with s2
+    the data model's residual variance per row (:class:`HankelBasis`), the maximum-
+    likelihood scaling of a penalty on noisy residuals (weight ~ 1 / noise variance).
+
+    Attributes:
+        positions: the slack rows' positions in ``lin_rows``.
+        floor: ``lambda_sigma``, the weight at ``variance`` and above.
+        ceiling: ``lambda_sigma_max``, the weight of (nearly) noise-free data.
+        variance: ``lambda_sigma_variance`` ((m/s)^2).
+    """
+
+    positions: np.ndarray
+    floor: float
+    ceiling: float
+    variance: float
+
+    def value(self, residual_variance: float) -> float:
+        """The weight for residual variance ``residual_variance``; ``floor`` before a fit."""
+        if not np.isfinite(residual_variance):
+            return self.floor
+        if residual_variance <= 0.0:
+            return self.ceiling
+        return float(np.clip(self.floor * self.variance / residual_variance, self.floor,
+                             self.ceiling))
+
+
+@dataclass
 class ReducedStructure:
     """How a reduced Hankel problem is assembled from its rank-r basis (see module docstring).
 
     The prediction is ``g = B z`` (rows of ``D = [H_u; H_x; 1']``). The cost is ``r' r +
     lambda_alpha z' M^-1 z`` with the residual ``r = [r_nl(g[nl_rows], p_nl);
-    lin_weights * (g[lin_rows] - lin_offset)]`` and ``M^-1`` from
+    lin_weights * (g[lin_rows] - lin_offset)]`` (the slack rows' weights following the
+    data with ``slack``, see :meth:`follow_weights`) and ``M^-1`` from
     :class:`~kideepc_ros.core.hankel_basis.HankelBasis`; the constraints are
     ``g[con_rows] - con_offset`` in static bounds. The per-step
     values (``p_nl``, ``lin_offset``, ``con_offset``) are filled by :meth:`prepare`; the
@@ -241,6 +273,7 @@ class ReducedStructure:
             (the last rows of ``nl_rows`` and of ``con_rows``, the tail of ``p_nl``)
             :meth:`prepare` adds (:mod:`~kideepc_ros.core.input_disturbance`), or None.
         nl_offset: what that adds to ``g[nl_rows]`` this step (None without it).
+        slack: sizes the slack rows' weights from the data (None: fixed).
     """
 
     basis: HankelBasis
@@ -261,6 +294,23 @@ class ReducedStructure:
     g_plan: BufferedFunction | None = None
     disturbance: InputDisturbance | None = None
     nl_offset: np.ndarray | None = None
+    slack: SlackWeight | None = None
+    _weights_version: int = -1
+
+    def follow_weights(self) -> None:
+        """Size the slack rows' weights from the basis's residual variance, once a basis."""
+        if self.slack is None or self._weights_version == self.basis.version:
+            return
+        weight = self.slack.value(self.basis.residual_variance)
+        self.lin_weights[self.slack.positions] = np.sqrt(weight)
+        self._weights_version = self.basis.version
+
+    @property
+    def slack_weight(self) -> float | None:
+        """The slack rows' weight lambda_sigma in use (None without ``slack``)."""
+        if self.slack is None:
+            return None
+        return float(self.lin_weights[self.slack.positions[0]] ** 2)
 
     def prepare(self, data: StepData, warm: np.ndarray | None = None) -> np.ndarray | None:
         """Follow the data window and fill this step's values.
@@ -273,6 +323,7 @@ class ReducedStructure:
             _, warm = self.basis.follow(data.columns, warm)
         else:
             _, warm = self.basis.update(data.hankel_inputs, data.hankel_states, None, warm)
+        self.follow_weights()
         self.p_nl, self.lin_offset, self.con_offset = self.fill(data)
         phi = self.basis.phi
         if self.disturbance is not None and phi is not None:
@@ -284,18 +335,20 @@ class ReducedStructure:
         return warm
 
     def assemble(self) -> np.ndarray:
-        """The parameter vector ``p = [vec B, vec M^-1, p_nl, lin_offset, con_offset]``."""
+        """The parameter vector ``p = [vec B, vec M^-1, p_nl, lin_offset, con_offset,
+        lin_weights]``."""
         basis = self.basis.basis
         n_b, n_m = basis.size, self.rank * self.rank
         if self._p is None:
             self._p = np.empty(n_b + n_m + self.p_nl.size + self.lin_offset.size
-                               + self.con_offset.size)
+                               + self.con_offset.size + self.lin_weights.size)
         p = self._p
         if self._p_version != self.basis.version:
             p[:n_b] = basis.ravel(order="F")
             self._p_version = self.basis.version
         p[n_b:n_b + n_m] = self.basis.metric_inverse.ravel()  # symmetric
-        np.concatenate([self.p_nl, self.lin_offset, self.con_offset], out=p[n_b + n_m:])
+        np.concatenate([self.p_nl, self.lin_offset, self.con_offset, self.lin_weights],
+                       out=p[n_b + n_m:])
         return p.copy()
 
     def plan_values(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

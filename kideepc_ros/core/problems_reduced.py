@@ -17,7 +17,14 @@ from .hankel_basis import HankelBasis
 from .input_disturbance import InputDisturbance
 from .model import N_DYN, N_INPUT, N_KIN, N_STATE, rollout_kinematics
 from .pose_residual import PoseResidual
-from .problems import Problem, ReducedStructure, StepData, cost_weights, hankel_bounds
+from .problems import (
+    Problem,
+    ReducedStructure,
+    SlackWeight,
+    StepData,
+    cost_weights,
+    hankel_bounds,
+)
 
 
 def _reduced_problem(name: str, settings: ControllerSettings, structure: ReducedStructure,
@@ -31,12 +38,13 @@ def _reduced_problem(name: str, settings: ControllerSettings, structure: Reduced
     p_nl = ca.MX.sym("p_nl", n_p_nl)
     p_lin = ca.MX.sym("lin_offset", structure.lin_rows.size)
     p_con = ca.MX.sym("con_offset", structure.con_rows.size)
-    p = ca.vertcat(ca.vec(p_b), ca.vec(p_m), p_nl, p_lin, p_con)
+    p_w = ca.MX.sym("lin_weights", structure.lin_rows.size)
+    p = ca.vertcat(ca.vec(p_b), ca.vec(p_m), p_nl, p_lin, p_con, p_w)
     g = ca.mtimes(p_b, z)
     parts = []
     if structure.nl is not None:
         parts.append(structure.nl.call([g[structure.nl_rows.tolist()], p_nl])[0])
-    parts.append(structure.lin_weights * (g[structure.lin_rows.tolist()] - p_lin))
+    parts.append(p_w * (g[structure.lin_rows.tolist()] - p_lin))
     residual = ca.vertcat(*parts)
     constraints = g[structure.con_rows.tolist()] - p_con
     u_seq, x_dyn, poses, slack = plan_outputs(g, p_nl, p_lin)
@@ -126,6 +134,10 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
     basis.min_rank = min(rank, 2 * window + N_DYN + 1)  # the order is at least x_dyn's
     structure = ReducedStructure(basis, rank, settings.lambda_alpha, nl, nl_rows,
                                  lin_rows, lin_weights, con_rows, fill, pose)
+    if regressors is not None and settings.lambda_sigma_max > settings.lambda_sigma:
+        structure.slack = SlackWeight(u_future.size + np.arange(x_ini.size),
+                                      settings.lambda_sigma, settings.lambda_sigma_max,
+                                      settings.lambda_sigma_variance)
     if regressors is not None and settings.disturbance_gain > 0.0:
         # The regression predicts exactly the rows that are not regressors: x_future.
         assert np.array_equal(np.setdiff1d(np.arange(n_rows), regressors), x_future)

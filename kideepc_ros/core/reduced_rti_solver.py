@@ -117,6 +117,7 @@ class ReducedRtiSolver:
 
     def _use_basis(self) -> None:
         lifted = self._lifted
+        lifted.follow_weights()  # the slack's weight follows the basis's data
         self._use_size(lifted.basis.active_rank)
         basis = lifted.basis.basis[:, :self._size]
         self._b_nl = np.ascontiguousarray(basis[lifted.nl_rows])

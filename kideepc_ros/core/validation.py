@@ -95,6 +95,9 @@ def validate(settings: Any) -> Any:
             if getattr(settings, name) > getattr(settings, bound)[index]:
                 raise ConfigError(f"parameter '{name}' = {getattr(settings, name)} must be <= "
                                   f"'{bound}'[{index}] = {getattr(settings, bound)[index]}")
+        if settings.lambda_sigma_max < settings.lambda_sigma:
+            raise ConfigError(f"parameter 'lambda_sigma_max' = {settings.lambda_sigma_max} "
+                              f"must be >= 'lambda_sigma' = {settings.lambda_sigma}")
         needed = min_data_length(settings)
         if settings.data_length < needed:
             raise ConfigError(

@@ -1,0 +1,67 @@
+"""The reduced problems' structure (core/problems.py): the slack's weight sized by the data."""
+
+import numpy as np
+import pytest
+
+from kideepc_ros.core.config import ConfigError
+from kideepc_ros.core.controller import RecedingHorizonController
+from kideepc_ros.core.experiment import run_closed_loop
+from kideepc_ros.core.metrics import summarize
+from kideepc_ros.core.params import load_controller_settings, load_sim_settings
+from kideepc_ros.core.plants import make_plant
+from kideepc_ros.core.problems import SlackWeight
+
+
+def test_slack_weight_scales_as_one_over_the_noise_variance_within_its_bounds():
+    weight = SlackWeight(np.arange(3), floor=30.0, ceiling=1000.0, variance=1.2e-4)
+    assert weight.value(float("nan")) == 30.0  # no fit yet
+    assert weight.value(1.2e-4) == pytest.approx(30.0)
+    assert weight.value(2.4e-4) == 30.0  # noisier: never below the floor
+    assert weight.value(1.2e-5) == pytest.approx(300.0)
+    assert weight.value(1e-9) == 1000.0 and weight.value(0.0) == 1000.0
+
+
+def _weight_after_collection(noise: float, **overrides) -> float | None:
+    settings = load_controller_settings(overrides=overrides)
+    controller = RecedingHorizonController(settings)
+    plant = make_plant(load_sim_settings(overrides={"pose_noise_std": [noise] * 3,
+                                                    "twist_noise_std": [noise] * 2}))
+    for _ in range(settings.data_length + 2):
+        result = controller.step(plant.measure())
+        plant.step(result.u)
+    lifted = controller.problem.lifted  # None for the full form
+    return None if lifted is None else lifted.slack_weight
+
+
+def test_the_data_sizes_the_slack_weight():
+    """Noise-free data: the ceiling; 1 cm / 0.01 odometry noise: lambda_sigma, as before;
+    ``lambda_sigma_max = lambda_sigma``: fixed; the paper's full form keeps lambda_sigma
+    (RTI and IPOPT solve the same problem: ``test_core_solvers``)."""
+    assert _weight_after_collection(0.0) == pytest.approx(1000.0)
+    assert _weight_after_collection(0.01) == pytest.approx(30.0)
+    assert _weight_after_collection(0.0, lambda_sigma_max=30.0) is None
+    assert _weight_after_collection(0.0, hankel_form="full") is None
+
+
+def test_lambda_sigma_max_below_lambda_sigma_is_refused():
+    with pytest.raises(ConfigError, match="'lambda_sigma_max' = 10.0 must be >= "
+                                          "'lambda_sigma' = 30.0"):
+        load_controller_settings(overrides={"lambda_sigma_max": 10.0})
+
+
+def test_noise_free_data_are_fitted_exactly_on_the_second_order_drive():
+    """The 20 s loop on the second-order drive: with the weight fixed at 30 the initial
+    window's fit is loose and KiDeePC is over 1.25x the true-model NMPC; sized by the
+    data's (zero) noise it comes within 1.05x."""
+    sim = load_sim_settings(overrides={"plant": "second_order"})
+    fast = {"reference_period": 20.0}
+
+    def error(**overrides):
+        return summarize(run_closed_loop(load_controller_settings(
+            overrides={**fast, **overrides}), sim, 1500))
+
+    bound = error(method="nmpc", nmpc_model="true")["mean_error_m"]
+    sized, fixed = error(), error(lambda_sigma_max=30.0)
+    assert sized["solver_failures"] == 0
+    assert sized["mean_error_m"] < 1.05 * bound  # 1.005 measured
+    assert fixed["mean_error_m"] > 1.25 * bound  # 1.256 measured
