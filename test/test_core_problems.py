@@ -34,13 +34,48 @@ def _weight_after_collection(noise: float, **overrides) -> float | None:
 
 
 def test_the_data_sizes_the_slack_weight():
-    """Noise-free data: the ceiling; 1 cm / 0.01 odometry noise: lambda_sigma, as before;
-    ``lambda_sigma_max = lambda_sigma``: fixed; the paper's full form keeps lambda_sigma
-    (RTI and IPOPT solve the same problem: ``test_core_solvers``)."""
-    assert _weight_after_collection(0.0) == pytest.approx(1000.0)
-    assert _weight_after_collection(0.01) == pytest.approx(30.0)
-    assert _weight_after_collection(0.0, lambda_sigma_max=30.0) is None
-    assert _weight_after_collection(0.0, hankel_form="full") is None
+    """With ``lambda_sigma_max`` above ``lambda_sigma``: noise-free data get the ceiling,
+    1 cm / 0.01 odometry noise ``lambda_sigma``. The default (equal) keeps it fixed, as
+    does the paper's full form."""
+    assert _weight_after_collection(0.0, lambda_sigma_max=1000.0) == pytest.approx(1000.0)
+    assert _weight_after_collection(0.01, lambda_sigma_max=1000.0) == pytest.approx(30.0)
+    assert _weight_after_collection(0.0) is None
+    assert _weight_after_collection(0.0, hankel_form="full", lambda_sigma_max=1000.0) is None
+
+
+def test_rti_and_ipopt_solve_the_same_problem_with_a_sized_weight():
+    """The weight reaches the symbolic problem as a parameter: IPOPT's plan equals the
+    RTI solver's at a weight the problem was not built with."""
+    import copy
+
+    from kideepc_ros.core.reduced_rti_solver import ReducedRtiSolver
+    from kideepc_ros.core.solvers import IpoptSolver
+
+    settings = load_controller_settings(overrides={"lambda_sigma_max": 1000.0})
+    controller = RecedingHorizonController(settings)
+    plant = make_plant(load_sim_settings())
+    for _ in range(settings.data_length + 20):
+        plant.step(controller.step(plant.measure()).u)
+    caught = {}
+    solve = controller.solver.solve
+
+    def spy(w0, data, iterations=1):
+        caught.update(w0=w0.copy(), data=copy.deepcopy(data))
+        return solve(w0, data, iterations)
+
+    controller.solver.solve = spy
+    controller.step(plant.measure())
+    problem = controller.problem
+    assert problem.lifted.slack_weight == pytest.approx(1000.0)
+    fast = ReducedRtiSolver(problem, "daqp", "exact").solve(caught["w0"], caught["data"], 8)
+    exact = IpoptSolver(problem, max_iterations=200, max_wall_time=30.0).solve(
+        caught["w0"], caught["data"])
+    assert fast.success and exact.success, (fast.status, exact.status)
+    parameters = problem.parameters(caught["data"])
+    assert parameters[-problem.lifted.lin_weights.size:].max() == pytest.approx(1000 ** 0.5)
+    np.testing.assert_allclose(np.asarray(problem.plan(fast.w, parameters)[0]),
+                               np.asarray(problem.plan(exact.w, exact.parameters)[0]),
+                               atol=2e-4)
 
 
 def test_lambda_sigma_max_below_lambda_sigma_is_refused():
@@ -50,9 +85,9 @@ def test_lambda_sigma_max_below_lambda_sigma_is_refused():
 
 
 def test_noise_free_data_are_fitted_exactly_on_the_second_order_drive():
-    """The 20 s loop on the second-order drive: with the weight fixed at 30 the initial
-    window's fit is loose and KiDeePC is over 1.25x the true-model NMPC; sized by the
-    data's (zero) noise it comes within 1.05x."""
+    """The 20 s loop on the second-order drive: with the weight fixed at 30 (the default)
+    the initial window's fit is loose and KiDeePC is over 1.25x the true-model NMPC; sized
+    by the data's (zero) noise it comes within 1.05x."""
     sim = load_sim_settings(overrides={"plant": "second_order"})
     fast = {"reference_period": 20.0}
 
@@ -61,7 +96,7 @@ def test_noise_free_data_are_fitted_exactly_on_the_second_order_drive():
             overrides={**fast, **overrides}), sim, 1500))
 
     bound = error(method="nmpc", nmpc_model="true")["mean_error_m"]
-    sized, fixed = error(), error(lambda_sigma_max=30.0)
+    sized, fixed = error(lambda_sigma_max=1000.0), error()
     assert sized["solver_failures"] == 0
     assert sized["mean_error_m"] < 1.05 * bound  # 1.005 measured
     assert fixed["mean_error_m"] > 1.25 * bound  # 1.256 measured
