@@ -46,32 +46,19 @@ def test_the_data_sizes_the_slack_weight():
 def test_rti_and_ipopt_solve_the_same_problem_with_a_sized_weight():
     """The weight reaches the symbolic problem as a parameter: IPOPT's plan equals the
     RTI solver's at a weight the problem was not built with."""
-    import copy
+    from solver_helpers import caught_step
 
     from kideepc_ros.core.reduced_rti_solver import ReducedRtiSolver
     from kideepc_ros.core.solvers import IpoptSolver
 
     settings = load_controller_settings(overrides={"lambda_sigma_max": 1000.0})
-    controller = RecedingHorizonController(settings)
-    plant = make_plant(load_sim_settings())
-    for _ in range(settings.data_length + 20):
-        plant.step(controller.step(plant.measure()).u)
-    caught = {}
-    solve = controller.solver.solve
-
-    def spy(w0, data, iterations=1):
-        caught.update(w0=w0.copy(), data=copy.deepcopy(data))
-        return solve(w0, data, iterations)
-
-    controller.solver.solve = spy
-    controller.step(plant.measure())
+    controller, data, w0 = caught_step(settings, 20)
     problem = controller.problem
     assert problem.lifted.slack_weight == pytest.approx(1000.0)
-    fast = ReducedRtiSolver(problem, "daqp", "exact").solve(caught["w0"], caught["data"], 8)
-    exact = IpoptSolver(problem, max_iterations=200, max_wall_time=30.0).solve(
-        caught["w0"], caught["data"])
+    fast = ReducedRtiSolver(problem, "daqp", "exact").solve(w0, data, 8)
+    exact = IpoptSolver(problem, max_iterations=200, max_wall_time=30.0).solve(w0, data)
     assert fast.success and exact.success, (fast.status, exact.status)
-    parameters = problem.parameters(caught["data"])
+    parameters = problem.parameters(data)
     assert parameters[-problem.lifted.lin_weights.size:].max() == pytest.approx(1000 ** 0.5)
     np.testing.assert_allclose(np.asarray(problem.plan(fast.w, parameters)[0]),
                                np.asarray(problem.plan(exact.w, exact.parameters)[0]),

@@ -7,6 +7,7 @@ import functools
 import casadi as ca
 import numpy as np
 import pytest
+from solver_helpers import caught_step
 
 from kideepc_ros.core.builders import build_problem
 from kideepc_ros.core.controller import RecedingHorizonController
@@ -21,21 +22,8 @@ def _caught(method: str, tracking_steps: int):
     """Run a short closed loop; (settings, controller, the StepData and warm start of the next
     step), caught on their way into the solver. Once a method: the loop is deterministic."""
     settings = load_controller_settings(overrides={"method": method})
-    controller = RecedingHorizonController(settings)
-    plant = make_plant(load_sim_settings())
-    for _ in range(settings.data_length + tracking_steps):
-        plant.step(controller.step(plant.measure()).u)
-    caught = {}
-    solve = controller.solver.solve
-
-    def spy(w0, data, iterations=1):
-        caught.update(w0=w0.copy(), data=copy.deepcopy(data))
-        return solve(w0, data, iterations)
-
-    controller.solver.solve = spy
-    controller.step(plant.measure())
-    controller.solver.solve = solve
-    return settings, controller, caught["data"], caught["w0"]
+    controller, data, w0 = caught_step(settings, tracking_steps)
+    return settings, controller, data, w0
 
 
 def _step_data(method: str, tracking_steps: int = 30):
