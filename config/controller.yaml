@@ -66,6 +66,8 @@ controller:
     excitation_center: reference_speed
     # where the collection ends: reference_start (the periodic multi-sine shifted so that its last T_ini inputs average about the reference's initial (v, omega), the best-excited such shift; ours) or none (as the seed gives). [string] unit: -; one of reference_start|none
     excitation_handover: reference_start
+    # reference_start: the last inputs of the collection cross-fade linearly to the reference's initial (v, omega), held for the last T_ini of them, so that tracking starts at the reference's speed; 0: no blend (ours). [integer] unit: samples; >= 0
+    excitation_handover_samples: 25
     # mean of the multi-sine input (u_v, u_omega) during collection; u_v's only with excitation_center offset (ours: keeps v >= 0). [double[]] unit: -
     excitation_offset: [0.45, 0.0]
     # peak deviation of the multi-sine from its offset (ours). [double[]] unit: -; > 0.0

@@ -35,8 +35,9 @@ def test_kideepc_closed_loop_regression(kideepc_run):
 ])
 def test_collection_is_centred_on_the_reference_speed(overrides, centre):
     controller = RecedingHorizonController(load_controller_settings(overrides=overrides))
+    blended = controller.settings.excitation_handover_samples
     assert controller.excitation_offset[0] == pytest.approx(centre, abs=1e-4)
-    assert np.mean(controller.excitation[:, 0]) == pytest.approx(centre, abs=0.02)
+    assert np.mean(controller.excitation[:-blended, 0]) == pytest.approx(centre, abs=0.02)
     assert controller.excitation[:, 0].min() >= -1e-12
 
 
@@ -45,7 +46,8 @@ def test_collection_ends_at_the_speeds_the_reference_starts_at():
     inputs average about that; unshifted (``none``) it is the seed's multi-sine as drawn."""
     from kideepc_ros.core.excitation import multisine
 
-    shifted = RecedingHorizonController(load_controller_settings())
+    shifted = RecedingHorizonController(load_controller_settings(
+        overrides={"excitation_handover_samples": 0}))
     drawn = RecedingHorizonController(load_controller_settings(
         overrides={"excitation_handover": "none"}))
     settings = shifted.settings
@@ -61,6 +63,39 @@ def test_collection_ends_at_the_speeds_the_reference_starts_at():
     assert distance(drawn.excitation) > 0.15
     np.testing.assert_array_equal(np.sort(shifted.excitation, axis=0),
                                   np.sort(drawn.excitation, axis=0))
+
+
+@pytest.mark.parametrize("period", [40.0, 20.0])
+def test_collection_blends_into_the_speeds_the_reference_starts_at(period):
+    """The 20 s figure-eight starts at 0.89 m/s, beyond every shift's ending: the last
+    25 inputs cross-fade from the shifted multi-sine to the reference's initial (v, omega)
+    and the last T_ini hold it; the inputs before them are the shifted multi-sine's."""
+    from kideepc_ros.core.excitation import excitation_report
+    from kideepc_ros.core.reference import initial_speeds
+
+    overrides = {"reference_period": period}
+    blended = RecedingHorizonController(load_controller_settings(overrides=overrides))
+    shifted = RecedingHorizonController(load_controller_settings(
+        overrides={**overrides, "excitation_handover_samples": 0}))
+    settings = blended.settings
+    start = initial_speeds(blended._base_reference, settings.sample_time)
+    assert start[0] == pytest.approx(0.888 if period == 20.0 else 0.444, abs=1e-3)
+    assert np.max(np.abs(shifted.excitation[-settings.t_ini:].mean(axis=0) - start)) > (
+        0.15 if period == 20.0 else 0.0)
+    samples = settings.excitation_handover_samples
+    np.testing.assert_allclose(blended.excitation[-settings.t_ini:], np.tile(start, (5, 1)))
+    np.testing.assert_array_equal(blended.excitation[:-samples], shifted.excitation[:-samples])
+    steps = np.abs(np.diff(blended.excitation[-samples - 1:], axis=0))
+    assert np.all(steps <= np.abs(np.diff(shifted.excitation, axis=0)).max(axis=0) + 0.05)
+    assert excitation_report(blended.excitation, blended.pe_order)["persistently_exciting"]
+
+
+def test_handover_blend_must_leave_the_collection_mostly_multisine():
+    from kideepc_ros.core.config import ConfigError
+
+    with pytest.raises(ConfigError, match="'excitation_handover_samples' = 80 must be <= "
+                                          "data_length / 2 = 75"):
+        load_controller_settings(overrides={"excitation_handover_samples": 80})
 
 
 def test_excitation_amplitude_must_fit_beside_a_centred_collection():

@@ -8,6 +8,7 @@ from kideepc_ros.core.excitation import (
     HANDOVER_TOLERANCE,
     centred_offset,
     excitation_report,
+    handover_blend,
     handover_shift,
     multisine,
     pe_margin,
@@ -153,6 +154,20 @@ def test_handover_shift_ends_near_the_target_with_the_best_pe_margin():
     margin = pe_margin(shifted, 37, amplitude)
     assert margin == pytest.approx(max(pe_margin(r, 37, amplitude) for r in candidates))
     assert distance(u) > nearest + HANDOVER_TOLERANCE  # unshifted, this seed ends far off
+
+
+def test_handover_blend_cross_fades_linearly_and_holds_the_target():
+    """The last 10 of 150 inputs: weights 1/6, 2/6, ... 1 over 6 samples, then the target
+    for the last 4; the samples before them untouched, 0 samples the signal itself."""
+    u = multisine(150, np.array([0.35, 0.0]), np.array([0.35, 0.8]), order=37, seed=1)
+    target = np.array([0.9, -0.1])
+    blended = handover_blend(u, target, 10, 4)
+    np.testing.assert_array_equal(blended[:140], u[:140])
+    weight = np.minimum(np.arange(1, 11) / 6.0, 1.0)[:, None]
+    np.testing.assert_allclose(blended[140:], (1 - weight) * u[140:] + weight * target)
+    np.testing.assert_allclose(blended[-4:], np.tile(target, (4, 1)))
+    np.testing.assert_array_equal(handover_blend(u, target, 0, 4), u)
+    assert pe_rank(blended, 37) == 74
 
 
 def test_pe_margin_is_the_smallest_singular_value_of_the_scaled_hankel():

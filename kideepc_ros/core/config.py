@@ -145,6 +145,12 @@ class ControllerSettings:
                                      "reference's initial (v, omega), the best-excited such "
                                      "shift; ours) or none (as the seed gives)",
                                      choices=("reference_start", "none"))
+    excitation_handover_samples: int = _spec(25, "samples", "reference_start: the last "
+                                             "inputs of the collection cross-fade linearly "
+                                             "to the reference's initial (v, omega), held "
+                                             "for the last T_ini of them, so that tracking "
+                                             "starts at the reference's speed; 0: no blend "
+                                             "(ours)", low=0)
     excitation_offset: list[float] = _spec([0.45, 0.0], "-", "mean of the multi-sine input "
                                     "(u_v, u_omega) during collection; u_v's only with "
                                     "excitation_center offset (ours: keeps v >= 0)", length=2)

@@ -22,7 +22,7 @@ from .builders import build_problem, build_solver
 from .config import ControllerSettings
 from .data import ColumnWindow, SlidingWindow, pe_rank
 from .dimensions import pe_order
-from .excitation import centred_offset, handover_shift, multisine
+from .excitation import centred_offset, handover_blend, handover_shift, multisine
 from .identification import ArxModel, fit_arx
 from .model import N_INPUT, N_KIN, N_STATE, wrap_angle
 from .problems import StepData, TrueModel
@@ -127,9 +127,11 @@ class RecedingHorizonController:
         self.excitation = multisine(settings.data_length, self.excitation_offset, amplitude,
                                     order, settings.excitation_seed)
         if settings.excitation_handover == "reference_start":
-            self.excitation = handover_shift(
-                self.excitation, initial_speeds(self._base_reference, settings.sample_time),
-                amplitude, settings.t_ini, order)
+            start = np.clip(initial_speeds(self._base_reference, settings.sample_time),
+                            settings.u_min, settings.u_max)
+            self.excitation = handover_blend(
+                handover_shift(self.excitation, start, amplitude, settings.t_ini, order),
+                start, settings.excitation_handover_samples, settings.t_ini)
         self.pe_order = order
         self.reference: TimedPath | None = None
         self.phase = COLLECTING

@@ -115,6 +115,28 @@ def handover_shift(signal: np.ndarray, target: np.ndarray, scale: np.ndarray, se
     return shifted[int(np.argmax(margins))]
 
 
+def handover_blend(signal: np.ndarray, target: np.ndarray, samples: int,
+                   hold: int) -> np.ndarray:
+    """``signal`` (T, m) whose last ``samples`` inputs cross-fade to ``target`` (m,).
+
+    u_k = (1 - w_k) s_k + w_k target over the last ``samples`` steps, with w_k rising
+    linearly from 1 / (samples - hold) to 1 and staying 1 for the last ``hold``: the robot
+    is brought to the reference's initial input and holds it for an initial window, so that
+    tracking starts at the reference's speed even where no shift of the multi-sine ends
+    there (the 20 s figure-eight starts at 0.89 m/s, above any 5-sample mean of a
+    collection centred at 0.61 +- 0.35). The blended samples are data like any other; the
+    rest of the window keeps the multi-sine's excitation. ``samples`` 0 returns ``signal``.
+    """
+    signal = np.array(signal, dtype=float)
+    samples = min(max(int(samples), 0), signal.shape[0])
+    if samples == 0:
+        return signal
+    ramp = max(1, samples - max(int(hold), 0))
+    weight = np.minimum(1.0, np.arange(1, samples + 1) / ramp)[:, None]
+    signal[-samples:] = (1.0 - weight) * signal[-samples:] + weight * np.asarray(target, float)
+    return signal
+
+
 def excitation_report(inputs: np.ndarray, order: int) -> dict[str, int | bool]:
     """PE check of ``inputs`` (T, m) for order K: rank of H_K(u) against m K."""
     rank = pe_rank(inputs, order)

@@ -98,6 +98,11 @@ def validate(settings: Any) -> Any:
         if settings.lambda_sigma_max < settings.lambda_sigma:
             raise ConfigError(f"parameter 'lambda_sigma_max' = {settings.lambda_sigma_max} "
                               f"must be >= 'lambda_sigma' = {settings.lambda_sigma}")
+        if settings.excitation_handover_samples > settings.data_length // 2:
+            raise ConfigError(
+                f"parameter 'excitation_handover_samples' = "
+                f"{settings.excitation_handover_samples} must be <= data_length / 2 = "
+                f"{settings.data_length // 2} (the rest of the collection is the multi-sine)")
         needed = min_data_length(settings)
         if settings.data_length < needed:
             raise ConfigError(
