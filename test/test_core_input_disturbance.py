@@ -103,10 +103,14 @@ def test_a_held_estimate_learns_a_persistent_offset_once_the_inputs_can_take_it_
 @pytest.mark.parametrize("plant", ("deadband_drag", "slip"))
 def test_offset_free_kideepc_closes_the_learnt_models_offset(plant):
     # Collected at the fixed 0.45 m/s, above the 40 s loop's 0.305 m/s: the learnt gains
-    # are off where the robot tracks, the offset the estimate must close.
+    # are off where the robot tracks, the offset the estimate must close. The slack's
+    # weight is fixed here: sized by noise-free data (the default) the estimate closes
+    # less of the offset on slip (0.0086 -> 0.0066 m; fixed 0.0100 -> 0.0054;
+    # docs/plants.md).
     sim = load_sim_settings(overrides={"plant": plant})
     runs = {gain: summarize(run_closed_loop(load_controller_settings(overrides={
-        "disturbance_gain": gain, "excitation_center": "offset"}), sim, 800))
+        "disturbance_gain": gain, "excitation_center": "offset", "lambda_sigma_max": 30.0}),
+        sim, 800))
         for gain in (0.0, 0.5)}
     assert runs[0.5]["solver_failures"] == 0
     assert runs[0.5]["mean_error_m"] < 0.7 * runs[0.0]["mean_error_m"], runs

@@ -34,13 +34,13 @@ def _weight_after_collection(noise: float, **overrides) -> float | None:
 
 
 def test_the_data_sizes_the_slack_weight():
-    """With ``lambda_sigma_max`` above ``lambda_sigma``: noise-free data get the ceiling,
-    1 cm / 0.01 odometry noise ``lambda_sigma``. The default (equal) keeps it fixed, as
-    does the paper's full form."""
-    assert _weight_after_collection(0.0, lambda_sigma_max=1000.0) == pytest.approx(1000.0)
-    assert _weight_after_collection(0.01, lambda_sigma_max=1000.0) == pytest.approx(30.0)
-    assert _weight_after_collection(0.0) is None
-    assert _weight_after_collection(0.0, hankel_form="full", lambda_sigma_max=1000.0) is None
+    """By default noise-free data get the ceiling ``lambda_sigma_max``, 1 cm / 0.01
+    odometry noise ``lambda_sigma``; ``lambda_sigma_max`` equal to ``lambda_sigma`` keeps
+    it fixed, and the paper's full form has no such weight."""
+    assert _weight_after_collection(0.0) == pytest.approx(1000.0)
+    assert _weight_after_collection(0.01) == pytest.approx(30.0)
+    assert _weight_after_collection(0.0, lambda_sigma_max=30.0) is None
+    assert _weight_after_collection(0.0, hankel_form="full") is None
 
 
 def test_rti_and_ipopt_solve_the_same_problem_with_a_sized_weight():
@@ -72,9 +72,9 @@ def test_lambda_sigma_max_below_lambda_sigma_is_refused():
 
 
 def test_noise_free_data_are_fitted_exactly_on_the_second_order_drive():
-    """The 20 s loop on the second-order drive: with the weight fixed at 30 (the default)
-    the initial window's fit is loose and KiDeePC is over 1.25x the true-model NMPC; sized
-    by the data's (zero) noise it comes within 1.05x."""
+    """The 20 s loop on the second-order drive: with the weight fixed at 30 the initial
+    window's fit is loose and KiDeePC is over 1.25x the true-model NMPC; sized by the
+    data's (zero) noise (the default) it comes within 1.05x."""
     sim = load_sim_settings(overrides={"plant": "second_order"})
     fast = {"reference_period": 20.0}
 
@@ -83,7 +83,33 @@ def test_noise_free_data_are_fitted_exactly_on_the_second_order_drive():
             overrides={**fast, **overrides}), sim, 1500))
 
     bound = error(method="nmpc", nmpc_model="true")["mean_error_m"]
-    sized, fixed = error(lambda_sigma_max=1000.0), error()
+    sized, fixed = error(), error(lambda_sigma_max=30.0)
     assert sized["solver_failures"] == 0
     assert sized["mean_error_m"] < 1.05 * bound  # 1.005 measured
     assert fixed["mean_error_m"] > 1.25 * bound  # 1.256 measured
+
+
+def test_a_gap_holds_the_slack_weight_at_its_floor_for_a_fresh_initial_window():
+    """After a gap the first T_ini + 1 solves weight the slack at ``lambda_sigma``, then the
+    data's weight returns; the RTI solver re-forms its weighted products each time."""
+    settings = load_controller_settings(overrides={"lambda_sigma_max": 1000.0})
+    controller = RecedingHorizonController(settings)
+    plant = make_plant(load_sim_settings())
+    lifted = controller.problem.lifted
+
+    def tick():
+        result = controller.step(plant.measure())
+        plant.step(result.u)
+        return result
+
+    for _ in range(settings.data_length + 10):
+        tick()
+    assert lifted.slack_weight == pytest.approx(1000.0)
+    controller.mark_gap()
+    weights, products = [], []
+    while len(weights) < settings.t_ini + 3:
+        if tick().phase == "tracking":
+            weights.append(lifted.slack_weight)
+            products.append(controller.solver._h_lin.trace())
+    assert weights == pytest.approx([30.0] * (settings.t_ini + 1) + [1000.0] * 2)
+    assert products[settings.t_ini + 1] > 10.0 * products[settings.t_ini]

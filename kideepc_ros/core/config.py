@@ -120,11 +120,12 @@ class ControllerSettings:
                                 "reduced KiDeePC: its weight where the data model's residual "
                                 "variance is lambda_sigma_variance or more",
                                 low=0.0, low_open=True)
-    lambda_sigma_max: float = _spec(30.0, "-", "reduced KiDeePC, regression basis: above "
-                                    "lambda_sigma, the slack's weight is lambda_sigma "
-                                    "lambda_sigma_variance / s2 (s2 the data model's residual "
-                                    "variance), kept within [lambda_sigma, this]; equal to "
-                                    "lambda_sigma (default): fixed (ours)",
+    lambda_sigma_max: float = _spec(1000.0, "-", "reduced KiDeePC, regression basis: the "
+                                    "slack's weight is lambda_sigma lambda_sigma_variance / "
+                                    "s2 (s2 the data model's residual variance), kept within "
+                                    "[lambda_sigma, this], and lambda_sigma for the first "
+                                    "T_ini + 1 solves after a gap; equal to lambda_sigma: "
+                                    "fixed (ours)",
                                     low=0.0, low_open=True)
     lambda_sigma_variance: float = _spec(1.2e-4, "(m/s)^2", "reduced KiDeePC: the residual "
                                          "variance at and above which the slack's weight is "

@@ -144,6 +144,7 @@ class RecedingHorizonController:
         self._joins = False  # the next pair pushed into the data window joins its predecessor
         self._rebased = False
         self._resync_needed = 0
+        self._floor_steps = 0  # tracking steps left with the slack at its floor
         self._heading: float | None = None
         self._w = self.problem.initial_guess.copy()
         self._offsets = np.arange(settings.horizon + 1)
@@ -209,12 +210,20 @@ class RecedingHorizonController:
 
     def mark_gap(self) -> None:
         """Measurements were missing or invalid: forget the pending pair and rebuild the
-        initial window from T_ini + 1 fresh consecutive samples before solving again."""
+        initial window from T_ini + 1 fresh consecutive samples before solving again.
+
+        The first T_ini + 1 tracking steps after it weight the slack at ``lambda_sigma``:
+        their initial window holds the robot slowing under zero commands and starting
+        again, outside the data window's operating range and timing, which the residual
+        variance sizing the weight does not describe; an exact fit there asked for a
+        saturated command. At the floor the slack absorbs them until the initial window
+        is tracking data again."""
         self._pending = None
         self._filled = []
         self._resync_needed = self.settings.t_ini + 1
         if self._disturbance is not None:
             self._disturbance.forget()
+        self._floor_steps = self.settings.t_ini + 1
 
     def unwrap(self, state: np.ndarray) -> np.ndarray:
         """The state with its heading unwrapped against the previous measurement."""
@@ -281,6 +290,10 @@ class RecedingHorizonController:
             self.tracking_step += 1
             if resumed:
                 self._realign_reference(state)
+            lifted = self.problem.lifted
+            if lifted is not None:
+                lifted.at_floor = self._floor_steps > 0
+            self._floor_steps = max(self._floor_steps - 1, 0)
             result = self._track(state)
         # Two numbers: plain floats are several times cheaper than numpy's clip here.
         result.u = np.array([min(max(value, low), high) if math.isfinite(value) else 0.0
@@ -330,6 +343,7 @@ class RecedingHorizonController:
 
     def _start_tracking(self, state: np.ndarray) -> None:
         self.phase = TRACKING
+        self._floor_steps = 0  # a gap in the collection leaves no trace in tracking
         if self.problem.model is not None:  # the identified NMPC: fit the collection
             self.identified = fit_arx(self.data.inputs, self.data.states[:, N_KIN:])
             self.problem.model.values = self.identified.parameters()

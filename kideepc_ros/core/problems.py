@@ -295,15 +295,31 @@ class ReducedStructure:
     disturbance: InputDisturbance | None = None
     nl_offset: np.ndarray | None = None
     slack: SlackWeight | None = None
-    _weights_version: int = -1
+    weights_version: int = 0
+    """Counts the changes of ``lin_weights`` (a solver re-forms its products on one)."""
+    _weights_key: tuple[int, bool] | None = None
+    at_floor: bool = False
+    """Weight the slack at its floor whatever the data (set by the controller for the
+    first solves after a gap, see :meth:`RecedingHorizonController.mark_gap`)."""
+
+    @property
+    def version(self) -> tuple[int, int]:
+        """Changes whenever the basis or the weights do."""
+        return self.basis.version, self.weights_version
 
     def follow_weights(self) -> None:
-        """Size the slack rows' weights from the basis's residual variance, once a basis."""
-        if self.slack is None or self._weights_version == self.basis.version:
+        """Size the slack rows' weights from the basis's residual variance, once a basis
+        (the floor while :attr:`at_floor`)."""
+        if self.slack is None:
             return
-        weight = self.slack.value(self.basis.residual_variance)
+        key = (self.basis.version, self.at_floor)
+        if key == self._weights_key:
+            return
+        weight = (self.slack.floor if self.at_floor
+                  else self.slack.value(self.basis.residual_variance))
         self.lin_weights[self.slack.positions] = np.sqrt(weight)
-        self._weights_version = self.basis.version
+        self._weights_key = key
+        self.weights_version += 1
 
     @property
     def slack_weight(self) -> float | None:

@@ -75,7 +75,7 @@ class ReducedRtiSolver:
         self._qp_hessian = np.eye(rank)
         self._qp_constraints = np.zeros((n_con, rank))
         self._use_size(rank)
-        self._version = -1
+        self._version: tuple[int, int] | None = None
         self._scaled_offset = np.zeros(lifted.lin_rows.size)
         equal = problem.lbg == problem.ubg
         self._eq, self._in = np.flatnonzero(equal), np.flatnonzero(~equal)
@@ -139,18 +139,18 @@ class ReducedRtiSolver:
                 and np.linalg.cond(a_eq[:, :k]) < 1e10):
             self._pinned = a_eq[:, :k]
             self._pinned_inverse = np.linalg.inv(self._pinned)
-        self._version = lifted.basis.version
+        self._version = lifted.version
 
     def follow_basis(self) -> None:
         """Form the per-basis products now if the basis changed (else at the next solve)."""
-        if self._lifted.basis.version != self._version:
+        if self._lifted.version != self._version:
             self._use_basis()
 
     def solve(self, w0: np.ndarray, data: StepData, iterations: int = 1) -> SolveResult:
         """Take ``iterations`` Gauss-Newton steps from ``w0`` on this step's ``data``."""
         lifted, pose = self._lifted, self._pose
         full = np.array(lifted.prepare(data, w0), dtype=float)
-        if lifted.basis.version != self._version:
+        if lifted.version != self._version:
             self._use_basis()
         size, qp = self._size, self._qp
         w = full[:size].copy()  # the other coordinates reach no row of g: they stay zero
