@@ -108,8 +108,11 @@ def test_a_gap_holds_the_slack_weight_at_its_floor_for_a_fresh_initial_window():
     controller.mark_gap()
     weights, products = [], []
     while len(weights) < settings.t_ini + 3:
-        if tick().phase == "tracking":
-            weights.append(lifted.slack_weight)
+        result = tick()
+        if result.phase == "tracking":
+            assert result.slack_weight == lifted.slack_weight  # what the step reports
+            assert result.model_order == lifted.basis.active_rank > 0
+            weights.append(result.slack_weight)
             products.append(controller.solver._h_lin.trace())
     assert weights == pytest.approx([30.0] * (settings.t_ini + 1) + [1000.0] * 2)
     assert products[settings.t_ini + 1] > 10.0 * products[settings.t_ini]

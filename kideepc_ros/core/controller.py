@@ -51,6 +51,9 @@ class StepResult:
         qp_time: of which inside the QP solver (s) (IPOPT: the whole solve).
         work_time: wall time of the whole step: buffers, packing, solve, plan (s).
         slack_norm: ||sigma|| of the initial window (Hankel methods), else 0.
+        slack_weight: the slack's weight lambda_sigma this solve used (Hankel methods),
+            else 0.
+        model_order: rank r of the data model this solve used (reduced forms), else 0.
         reference_pose: x_kin^ref at this step (3,), NaN while not tracking.
         predicted_poses: planned poses k = 0..N (N + 1, 3), or None.
         reference_window: x_kin^ref for k = 1..N (N, 3), or None.
@@ -70,6 +73,8 @@ class StepResult:
     qp_time: float = 0.0
     work_time: float = 0.0
     slack_norm: float = 0.0
+    slack_weight: float = 0.0
+    model_order: int = 0
     reference_pose: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     predicted_poses: np.ndarray | None = None
     reference_window: np.ndarray | None = None
@@ -430,6 +435,13 @@ class RecedingHorizonController:
                             qp_time=solution.qp_time,
                             reference_pose=references[0],
                             reference_window=reference_window, tracking_step=self.tracking_step)
+        lifted = self.problem.lifted
+        if lifted is not None:
+            weight = lifted.slack_weight
+            result.slack_weight = self.settings.lambda_sigma if weight is None else weight
+            result.model_order = lifted.basis.active_rank
+        elif self.problem.hankel_depth:
+            result.slack_weight = self.settings.lambda_sigma
         if disturbance is not None:
             phi = self.problem.lifted.basis.phi
             if solution.success and phi is not None:

@@ -428,5 +428,7 @@ def _fill(record: TickRecord, state: np.ndarray, result: StepResult) -> None:
     record.solve_ms = 1e3 * result.solve_time
     record.qp_ms = 1e3 * result.qp_time
     record.slack_norm = float(result.slack_norm)
+    record.slack_weight = float(result.slack_weight)
+    record.model_order = int(result.model_order)
     if result.input_disturbance is not None:
         record.disturbance_v, record.disturbance_omega = result.input_disturbance.tolist()

@@ -95,6 +95,9 @@ class TickRecord:
             tick work (ms; a basis refresh, the periodic PE rank; 0 on most ticks).
         jitter_ms: tick start minus its scheduled time (ms).
         slack_norm: ||sigma|| of the initial window.
+        slack_weight: the slack's weight lambda_sigma that solve used (0: NMPC), so that a
+            bag shows when the data sized it and when a gap held it at its floor.
+        model_order: the data model's rank r that solve used (reduced forms; 0 otherwise).
         disturbance_v, disturbance_omega: the estimated persistent input disturbance
             (offset-free KiDeePC; 0 without it).
         pe_rank, pe_required: rank of the data window's input Hankel and the full rank.
@@ -132,6 +135,8 @@ class TickRecord:
     housekeeping_ms: float = 0.0
     jitter_ms: float = 0.0
     slack_norm: float = 0.0
+    slack_weight: float = 0.0
+    model_order: int = 0
     disturbance_v: float = 0.0
     disturbance_omega: float = 0.0
     pe_rank: int = 0

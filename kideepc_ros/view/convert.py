@@ -40,6 +40,7 @@ TICK_FIELDS: dict[str, str] = {
     "solve_ms": "number", "qp_ms": "number", "work_ms": "number",
     "work_cpu_ms": "number", "jitter_ms": "number",
     "odom_age_ms": "number", "iterations": "integer", "slack_norm": "number",
+    "slack_weight": "number", "model_order": "integer",
     "pe_rank": "integer", "pe_required": "integer", "failures": "integer",
     "deadline_misses": "integer", "stamp_mismatches": "integer", "stale_odom": "integer",
     "off_grid": "integer", "skipped_ticks": "integer",
