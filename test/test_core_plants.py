@@ -125,6 +125,24 @@ def test_true_model_nmpc_and_kideepc_track_plants_of_other_order(plant):
     assert learnt["max_error_m"] < 5.0 * learnt["mean_error_m"]
 
 
+def test_the_blended_handover_takes_the_20_s_loops_start_without_a_peak():
+    """The 20 s figure-eight starts at 0.89 m/s, beyond every ending of the multi-sine:
+    blended into that speed the collection hands the delayed drive over without a peak
+    (2.4x its mean over 400 steps); the shift alone leaves it at 0.70 m/s, and the first
+    half second peaks at 5.8x."""
+    sim = settings("delay")
+
+    def run(**overrides):
+        return summarize(run_closed_loop(load_controller_settings(
+            overrides={"reference_period": 20.0, **overrides}), sim, 400))
+
+    blended, shifted = run(), run(excitation_handover_samples=0)
+    assert blended["solver_failures"] == 0
+    assert blended["max_error_m"] < 3.0 * blended["mean_error_m"]
+    assert shifted["max_error_m"] > 5.0 * shifted["mean_error_m"]
+    assert blended["mean_error_m"] < shifted["mean_error_m"]
+
+
 def test_kideepc_learns_the_slip_drive_at_the_speed_it_tracks():
     """The slip drive's turn gain falls with speed: a collection centred on the reference's
     speed learns the gain the 40 s loop meets, one at the old fixed 0.45 m/s does not."""
