@@ -220,9 +220,9 @@ class RecedingHorizonController:
         The first T_ini + 1 tracking steps after it weight the slack at ``lambda_sigma``:
         their initial window holds the robot slowing under zero commands and starting
         again, outside the data window's operating range and timing, which the residual
-        variance sizing the weight does not describe; an exact fit there asked for a
-        saturated command. At the floor the slack absorbs them until the initial window
-        is tracking data again."""
+        variance sizing the weight does not describe, and an exact fit there can ask for a
+        saturated command. At the floor the slack absorbs them until the initial window is
+        tracking data again."""
         self._pending = None
         self._filled = []
         self._resync_needed = self.settings.t_ini + 1

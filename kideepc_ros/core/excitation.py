@@ -123,9 +123,9 @@ def handover_blend(signal: np.ndarray, target: np.ndarray, samples: int,
     linearly from 1 / (samples - hold) to 1 and staying 1 for the last ``hold``: the robot
     is brought to the reference's initial input and holds it for an initial window, so that
     tracking starts at the reference's speed even where no shift of the multi-sine ends
-    there (the 20 s figure-eight starts at 0.89 m/s, above any 5-sample mean of a
-    collection centred at 0.61 +- 0.35). The blended samples are data like any other; the
-    rest of the window keeps the multi-sine's excitation. ``samples`` 0 returns ``signal``.
+    there (a reference that starts near the top of the collection's range). The blended
+    samples are data like any other; the rest of the window keeps the multi-sine's
+    excitation. ``samples`` 0 returns ``signal``.
     """
     signal = np.array(signal, dtype=float)
     samples = min(max(int(samples), 0), signal.shape[0])
