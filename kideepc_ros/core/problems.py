@@ -296,7 +296,7 @@ class ReducedStructure:
     nl_offset: np.ndarray | None = None
     slack: SlackWeight | None = None
     weights_version: int = 0
-    """Counts the changes of ``lin_weights`` (a solver re-forms its products on one)."""
+    """Counts the changes of the slack's weight (a solver re-forms its products on one)."""
     _weights_key: tuple[int, bool] | None = None
     at_floor: bool = False
     """Weight the slack at its floor whatever the data (set by the controller for the
@@ -315,11 +315,12 @@ class ReducedStructure:
         key = (self.basis.version, self.at_floor)
         if key == self._weights_key:
             return
-        weight = (self.slack.floor if self.at_floor
-                  else self.slack.value(self.basis.residual_variance))
-        self.lin_weights[self.slack.positions] = np.sqrt(weight)
         self._weights_key = key
-        self.weights_version += 1
+        root = np.sqrt(self.slack.floor if self.at_floor
+                       else self.slack.value(self.basis.residual_variance))
+        if self.lin_weights[self.slack.positions[0]] != root:  # the solver re-forms on one
+            self.lin_weights[self.slack.positions] = root
+            self.weights_version += 1
 
     @property
     def slack_weight(self) -> float | None:
