@@ -62,8 +62,8 @@ ugv_sim:
     step_timeout: 1.0
     # odom (and, sim clock, /clock) subscribers to wait for before the first step, 10 s at most (kideepc demo asks for 2 when it records: the controller and the recorder). [integer] unit: -; >= 1, <= 100
     subscribers: 1
-    # wall clock: SCHED_FIFO priority of every thread once configured (the simulated base stands for hardware, which other work on the computer does not slow down); WARN and normal priority where not permitted; 0: off (ours). [integer] unit: -; >= 0, <= 99
-    realtime_priority: 50
+    # wall clock: SCHED_FIFO priority of every thread once configured (the simulated base stands for hardware, which other work on the computer does not slow down); below the controller's 50 so that it never holds up a tick; WARN and normal priority where not permitted; 0: off (ours). [integer] unit: -; >= 0, <= 99
+    realtime_priority: 49
     # configure and activate at start-up (false: wait in 'unconfigured' for a lifecycle manager). [bool] unit: -
     autostart: true
     # expect cmd_vel as geometry_msgs/TwistStamped (nav2's and ros2_control's diff drive default on Jazzy) instead of Twist. [bool] unit: -

@@ -358,11 +358,12 @@ class SimSettings:
                              "before the first step, 10 s at most (kideepc demo asks for 2 "
                              "when it records: the controller and the recorder)", low=1,
                              high=100)
-    realtime_priority: int = _spec(50, "-", "wall clock: SCHED_FIFO priority of every thread "
+    realtime_priority: int = _spec(49, "-", "wall clock: SCHED_FIFO priority of every thread "
                                    "once configured (the simulated base stands for hardware, "
                                    "which other work on the computer does not slow down); "
-                                   "WARN and normal priority where not permitted; 0: off "
-                                   "(ours)", low=0, high=99)
+                                   "below the controller's 50 so that it never holds up a "
+                                   "tick; WARN and normal priority where not permitted; 0: "
+                                   "off (ours)", low=0, high=99)
     autostart: bool = _spec(True, "-", "configure and activate at start-up (false: wait in "
                             "'unconfigured' for a lifecycle manager)")
     stamped_commands: bool = _spec(False, "-", "expect cmd_vel as geometry_msgs/TwistStamped "
