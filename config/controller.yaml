@@ -51,7 +51,7 @@ controller:
     # penalty of the slack sigma (ours; the paper's 1e6 makes the initial window fit measurement noise exactly); reduced KiDeePC: its weight where the data model's residual variance is lambda_sigma_variance or more. [double] unit: -; > 0.0
     lambda_sigma: 30.0
     # reduced KiDeePC, regression basis: the slack's weight is lambda_sigma lambda_sigma_variance / s2 (s2 the data model's residual variance), kept within [lambda_sigma, this], and lambda_sigma for the first T_ini + 1 solves after a gap; equal to lambda_sigma: fixed (ours). [double] unit: -; > 0.0
-    lambda_sigma_max: 1000.0
+    lambda_sigma_max: 100.0
     # reduced KiDeePC: the residual variance at and above which the slack's weight is lambda_sigma (about that of 1 cm / 0.01 odometry noise; ours). [double] unit: (m/s)^2; > 0.0
     lambda_sigma_variance: 1.2e-4
     # lower input bound (u_v, u_omega). [double[]] unit: -

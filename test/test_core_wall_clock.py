@@ -63,3 +63,22 @@ def test_after_a_stall_longer_than_odom_timeout_the_reference_meets_the_robot():
     metrics = summarize(trace, STEPS)
     assert metrics["max_error_m"] < 0.03, metrics["max_error_m"]
     assert metrics["mean_error_m"] < 0.005
+
+
+def test_late_ticks_do_not_unsettle_the_data_model_on_the_mujoco_robot():
+    """Ticks and odometry about 1 ms late at random, as in the nodes (median 0.9 ms), on the
+    physics robot: with the slack's weight capped at its default the error stays near the
+    punctual run's; a ceiling of 1000 trusts the initial window's timing errors and the
+    robot drifts off the path on straights."""
+    sim = SimSettings(plant="mujoco", mujoco_robot="jackal")
+    late = TimingModel(work=0.0016, latency=0.0005, odom_phase=0.004, wake_mean=0.0012,
+                       seed=2)
+
+    def error(timing: TimingModel, **overrides) -> float:
+        trace = run_wall_clock(ControllerSettings(**overrides), sim, 600, timing)
+        return summarize(trace, 600)["mean_error_m"]
+
+    punctual = error(dataclasses.replace(late, wake_mean=0.0))
+    default, trusting = error(late), error(late, lambda_sigma_max=1000.0)
+    assert default < 1.25 * punctual, (default, punctual)  # 1.01x measured
+    assert trusting > 1.4 * punctual, (trusting, punctual)  # 1.58x measured

@@ -120,7 +120,7 @@ class ControllerSettings:
                                 "reduced KiDeePC: its weight where the data model's residual "
                                 "variance is lambda_sigma_variance or more",
                                 low=0.0, low_open=True)
-    lambda_sigma_max: float = _spec(1000.0, "-", "reduced KiDeePC, regression basis: the "
+    lambda_sigma_max: float = _spec(100.0, "-", "reduced KiDeePC, regression basis: the "
                                     "slack's weight is lambda_sigma lambda_sigma_variance / "
                                     "s2 (s2 the data model's residual variance), kept within "
                                     "[lambda_sigma, this], and lambda_sigma for the first "
