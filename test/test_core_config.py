@@ -185,3 +185,9 @@ def test_an_exponent_without_a_dot_is_a_number_as_rcl_reads_it(tmp_path):
     path.write_text("controller:\n  ros__parameters:\n    lambda_alpha: 1e-7\n")
     assert load_controller_settings(path).lambda_alpha == 1e-7
     assert load_yaml("[1e-3, 2, .inf, abc, 1e5x]") == [1e-3, 2, math.inf, "abc", "1e5x"]
+
+
+def test_the_simulated_base_runs_below_the_controller():
+    """On the wall clock both nodes run at SCHED_FIFO; the base's threads must never hold up
+    a tick, so its default priority is below the controller's."""
+    assert 0 < SimSettings().realtime_priority < ControllerSettings().realtime_priority
