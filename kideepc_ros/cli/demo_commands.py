@@ -4,13 +4,16 @@ remappings and params files, in processes of their own or in fleet processes."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 import sys
 from pathlib import Path
 
 from ..bag.robots import SIM_CLOCK_TOPIC, recorder_topics, robot_topic
-from ..core.config import ConfigError, ControllerSettings
-from ..core.params import read_params_file
+from ..core.config import ConfigError, ControllerSettings, SimSettings
+from ..core.dimensions import kinematics_rule
+from ..core.experiment import lockstep_kinematics
+from ..core.params import load_sim_settings, read_params_file
 from ..launch import processes
 
 FLEET_STEP_TIMEOUT = 30.0
@@ -111,6 +114,12 @@ def _robot_nodes(args: argparse.Namespace, settings: ControllerSettings, namespa
         sim += ["-p", f"plant:={args.plant}"]
     if args.clock == "sim":
         controller += ["-p", "use_sim_time:=true"]
+        # auto means euler on the sim clock, made for the Euler-stepped analytic plants; the
+        # MuJoCo robot moves continuously (and the offline run the verdict compares with
+        # propagates it so).
+        kinematics = lockstep_kinematics(settings, demo_sim_settings(args))
+        if kinematics != kinematics_rule(dataclasses.replace(settings, clock_mode="sim")):
+            controller += ["-p", f"kinematics:={kinematics}"]
         if namespace:  # its own time in its namespace; sim_clock publishes /clock
             sim += ["-r", f"/clock:={robot_topic(namespace, SIM_CLOCK_TOPIC)}",
                     "-p", f"step_timeout:={FLEET_STEP_TIMEOUT}"]
@@ -134,4 +143,11 @@ def config_for(args: argparse.Namespace, node: str) -> Path | None:
 def sim_config(args: argparse.Namespace) -> Path | None:
     """``--config`` if it has an 'ugv_sim:' section, else None (the packaged one)."""
     return config_for(args, "ugv_sim")
+
+
+def demo_sim_settings(args: argparse.Namespace) -> SimSettings:
+    """The simulated robot's settings: ``--config``'s 'ugv_sim:' section (or the packaged
+    file), with ``--plant``."""
+    plant = getattr(args, "plant", None)
+    return load_sim_settings(sim_config(args), {"plant": plant} if plant else None)
 

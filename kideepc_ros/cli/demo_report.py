@@ -13,11 +13,10 @@ from ..core import metrics
 from ..core.config import ControllerSettings
 from ..core.experiment import run_closed_loop
 from ..core.metrics import VERDICT_ERROR_RATIO, summarize, verdict
-from ..core.params import load_sim_settings
 from ..core.trace import TickRecord, Trace
 from ..launch import resources
 from ..report.markdown import table
-from .demo_commands import fleet_executor, namespaces, sim_config
+from .demo_commands import demo_sim_settings, fleet_executor, namespaces
 
 
 def add_process_facts(report: dict[str, Any], args: argparse.Namespace,
@@ -147,9 +146,7 @@ def judge(report: dict[str, Any], settings: ControllerSettings,
     baseline = None
     steps = report["tracking_ticks"]
     if steps:
-        plant = load_sim_settings(sim_config(args), {"plant": args.plant}
-                                  if getattr(args, "plant", None) else None)
-        offline = run_closed_loop(settings, plant, steps)
+        offline = run_closed_loop(settings, demo_sim_settings(args), steps)
         # On the odometry, as the ROS run's error is: with odometry noise the true-position
         # error offline is the smaller figure, and the ratio would blame the noise.
         baseline = summarize(dataclasses.replace(offline, truth=None))["mean_error_m"]

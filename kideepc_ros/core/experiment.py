@@ -66,9 +66,8 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
     """
     if pace_wait not in ("sleep", "spin"):
         raise ValueError(f"pace_wait must be 'sleep' or 'spin', not {pace_wait!r}")
-    if settings.kinematics == "auto":  # the analytic plants are Euler-stepped, as the paper's
-        settings = dataclasses.replace(settings, kinematics=(
-            "trapezoidal" if plant_settings.plant == "mujoco" else "euler"))
+    settings = dataclasses.replace(settings, kinematics=lockstep_kinematics(settings,
+                                                                             plant_settings))
     supervisor = Supervisor(settings, RecedingHorizonController(settings, reference,
                                                                 true_model(plant_settings)))
     plant = make_plant(plant_settings)
@@ -101,6 +100,16 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
                 plant.set_lags(plant_change.tau_v, plant_change.tau_omega)
         plant.step(output.command)
     return run_trace(supervisor, records, truth, collection)
+
+
+def lockstep_kinematics(settings: ControllerSettings, plant_settings: SimSettings) -> str:
+    """The pose propagation (3d) ``kinematics: auto`` stands for in lock-step with
+    ``plant_settings``: ``euler`` for the analytic plants, which are Euler-stepped as the
+    paper's, ``trapezoidal`` for the MuJoCo robot, which moves continuously whatever the
+    clock. A value other than ``auto`` is kept."""
+    if settings.kinematics != "auto":
+        return settings.kinematics
+    return "trapezoidal" if plant_settings.plant == "mujoco" else "euler"
 
 
 def true_model(plant_settings: SimSettings) -> TrueModel | None:
