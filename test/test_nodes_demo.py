@@ -40,3 +40,21 @@ def test_demo_sim_clock_short(tmp_path: Path) -> None:
                           "os.SCHED_FIFO, os.sched_param(50))"], check=False).returncode == 0
     assert children["controller"]["scheduling"] == ("SCHED_FIFO 50" if may else "SCHED_OTHER")
     assert children["ugv_sim"]["scheduling"] == "SCHED_OTHER"
+
+
+def test_demo_sim_clock_mujoco_equals_its_offline_run(tmp_path: Path) -> None:
+    """Lock-stepped, the ROS run of the MuJoCo robot is the offline run of the same
+    configuration: the same pose rule (trapezoidal for a robot that moves continuously),
+    the same samples, so the same error to rounding (1.2x when the node used Euler)."""
+    out = tmp_path / "demo"
+    try:
+        result = subprocess.run(
+            [sys.executable, "-m", "kideepc_ros.cli", "demo", "--plant", "mujoco",
+             "--duration", "12", "--no-record", "--out", str(out)],
+            capture_output=True, text=True, timeout=600, check=False)
+    finally:
+        processes.clean_shared_memory()
+    assert result.returncode == 0, result.stdout + result.stderr
+    report = json.loads((out / "demo.json").read_text())
+    assert report["tracking_ticks"] == 90 and report["failures"] == 0
+    assert report["mean_error_m"] == pytest.approx(report["baseline_mean_error_m"], rel=1e-3)
