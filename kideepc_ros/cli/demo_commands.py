@@ -11,8 +11,7 @@ from pathlib import Path
 
 from ..bag.robots import SIM_CLOCK_TOPIC, recorder_topics, robot_topic
 from ..core.config import ConfigError, ControllerSettings, SimSettings
-from ..core.dimensions import kinematics_rule
-from ..core.experiment import lockstep_kinematics
+from ..core.dimensions import kinematics_rule, lockstep_kinematics
 from ..core.params import load_sim_settings, read_params_file
 from ..launch import processes
 

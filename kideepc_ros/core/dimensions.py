@@ -7,7 +7,7 @@ for, and the timing options of a reference path.
 
 from __future__ import annotations
 
-from .config import ControllerSettings
+from .config import ControllerSettings, SimSettings
 from .model import N_DYN, N_INPUT, N_STATE
 
 
@@ -61,6 +61,16 @@ def kinematics_rule(settings: ControllerSettings) -> str:
     if settings.kinematics != "auto":
         return settings.kinematics
     return "euler" if settings.clock_mode == "sim" else "trapezoidal"
+
+
+def lockstep_kinematics(settings: ControllerSettings, plant_settings: SimSettings) -> str:
+    """The pose propagation (3d) ``kinematics: auto`` stands for in lock-step with
+    ``plant_settings``: ``euler`` for the analytic plants, which are Euler-stepped as the
+    paper's, ``trapezoidal`` for the MuJoCo robot, which moves continuously whatever the
+    clock. A value other than ``auto`` is kept."""
+    if settings.kinematics != "auto":
+        return settings.kinematics
+    return "trapezoidal" if plant_settings.plant == "mujoco" else "euler"
 
 
 def reduced_rank(settings: ControllerSettings) -> int:

@@ -17,6 +17,7 @@ import numpy as np
 
 from .config import ControllerSettings, SimSettings
 from .controller import RecedingHorizonController
+from .dimensions import lockstep_kinematics
 from .excitation import excitation_report
 from .odometry import OdomSample
 from .plants import drive_for, input_delay, make_plant
@@ -100,16 +101,6 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
                 plant.set_lags(plant_change.tau_v, plant_change.tau_omega)
         plant.step(output.command)
     return run_trace(supervisor, records, truth, collection)
-
-
-def lockstep_kinematics(settings: ControllerSettings, plant_settings: SimSettings) -> str:
-    """The pose propagation (3d) ``kinematics: auto`` stands for in lock-step with
-    ``plant_settings``: ``euler`` for the analytic plants, which are Euler-stepped as the
-    paper's, ``trapezoidal`` for the MuJoCo robot, which moves continuously whatever the
-    clock. A value other than ``auto`` is kept."""
-    if settings.kinematics != "auto":
-        return settings.kinematics
-    return "trapezoidal" if plant_settings.plant == "mujoco" else "euler"
 
 
 def true_model(plant_settings: SimSettings) -> TrueModel | None:
