@@ -26,7 +26,7 @@ controller:
     basis_tracking: auto
     # reduced form: pca: leading eigenvectors of D D'; regression: graph of the ridge least-squares predictor of the future velocities from the inputs, the initial window's velocities and 1, the order chosen from the data (needs the default hankel_rank); causal: the same with each future velocity regressed on the inputs before it only; auto: causal for KiDeePC, pca for DeePC. [string] unit: -; one of auto|pca|regression|causal
     basis_estimate: auto
-    # KiDeePC's pose propagation (3d): euler (the paper's, exact for its Euler-stepped plant), trapezoidal (mean velocity over each step: second order for a robot that moves continuously; the NMPC then also solves its lags exactly), auto: euler on the sim clock, trapezoidal on the wall clock (ours: the wall-clock loop tracked at 0.0043 m with euler, 0.0030 m with trapezoidal, offline replay). [string] unit: -; one of auto|euler|trapezoidal
+    # KiDeePC's pose propagation (3d): euler (the paper's, exact for its Euler-stepped plant), trapezoidal (mean velocity over each step: second order for a robot that moves continuously; the NMPC then also solves its lags exactly), auto: euler on the sim clock, trapezoidal on the wall clock (ours; docs/nodes.md). [string] unit: -; one of auto|euler|trapezoidal
     kinematics: auto
     # reduced KiDeePC: x_dyn at k = 0 in the kinematics (3d): measured (3b), or fitted: the prediction g at k = 0 (the data's least-squares estimate from the initial window). [string] unit: -; one of measured|fitted
     initial_velocity: measured

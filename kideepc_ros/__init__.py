@@ -8,7 +8,7 @@ import os
 
 # Single-threaded BLAS unless the user chose otherwise. The controller's matrices are small
 # (116 x 278); a threaded BLAS then only adds synchronisation, and with the other core busy
-# it made one KiDeePC step's p99 four times longer (7.8 ms -> 30 ms, measured on 2 cores).
+# it lengthens the step's tail several times (docs/methods.md, Solvers).
 # This only takes effect when kideepc_ros is imported before numpy, as in its own commands.
 for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")

@@ -39,9 +39,8 @@ from .common import (
     positive_int,
 )
 
-# OSQP is left out of the defaults: at the paper's weights the condensed Hessian's condition
-# number is about 1e14 and OSQP failed half the steps at 50 ms each (measured); ask for it
-# with --solvers rti/osqp.
+# OSQP is left out of the defaults: at the paper's weights the full form's condensed Hessian is
+# too ill-conditioned for it (docs/methods.md, Solvers); ask for it with --solvers rti/osqp.
 DEFAULT_PAIRS = (("kideepc", "rti/daqp"), ("kideepc", "rti/qpoases"), ("kideepc", "ipopt"),
                  ("deepc", "rti/daqp"), ("deepc", "rti/qpoases"), ("nmpc", "rti/daqp"),
                  ("nmpc", "ipopt"))

@@ -85,9 +85,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--timing", choices=tuple(TIMINGS),
                         help="replay the wall-clock loop instead (core.wall_clock): the robot "
                         "moves in real time, odometry at 50 Hz in its own phase, the commands "
-                        "act when published; idle: no delays; loaded: this 2-core machine "
-                        "with two CPU-bound processes (ticks up to 80 ms late ~once a "
-                        "second, skipped ticks, late odometry), seeded by --seed "
+                        "act when published; idle: no delays; loaded: a 2-core machine "
+                        "with two CPU-bound processes (late and skipped ticks, late "
+                        "odometry: core.wall_clock.LOADED), seeded by --seed "
                         "(default: the lock-stepped loop of the paper)")
     parser.add_argument("--no-figures", action="store_true",
                         help="write metrics.json, log.npz and the comparison only, no Fig. 1 / "

@@ -10,7 +10,7 @@ class BufferedFunction:
     """A CasADi Function evaluated in place on numpy arrays.
 
     CasADi's ordinary call converts every numpy argument to a DM and back, which costs more
-    than the evaluation itself here (about 1.4 ms for one 116 x 116 matrix, measured).
+    than the evaluation itself here (docs/methods.md, Solvers).
     ``Function.buffer()`` binds caller-owned contiguous arrays once; this wrapper owns
     those arrays. Values are the nonzeros in column-major order, as CasADi stores them.
 

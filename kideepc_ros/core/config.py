@@ -86,8 +86,7 @@ class ControllerSettings:
                             "over each step: second order for a robot that moves "
                             "continuously; the NMPC then also solves its lags exactly), "
                             "auto: euler on the sim clock, trapezoidal on the wall clock "
-                            "(ours: the wall-clock loop tracked at 0.0043 m with euler, "
-                            "0.0030 m with trapezoidal, offline replay)",
+                            "(ours; docs/nodes.md)",
                             choices=("auto", "euler", "trapezoidal"))
     initial_velocity: str = _spec("measured", "-", "reduced KiDeePC: x_dyn at k = 0 in the "
                                   "kinematics (3d): measured (3b), or fitted: the prediction "

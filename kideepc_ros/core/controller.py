@@ -477,8 +477,8 @@ class RecedingHorizonController:
 
         One QP from a poor linearisation point can overshoot (u flipping between its bounds
         tick after tick, seen with timing noise on the wall clock); a second QP from the
-        overshoot's point corrects it. Smooth tracking takes one QP (measured: 1 tick in
-        ~100 takes more), so the tick stays within its budget.
+        overshoot's point corrects it. Smooth tracking takes one QP (docs/methods.md,
+        Globalised RTI), so the tick stays within its budget.
         """
         settings = self.settings
         if self._plan is None or not solution.success:

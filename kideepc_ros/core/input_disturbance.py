@@ -23,8 +23,8 @@ correction on (a plant delay can let it grow a tick). When the plant does not re
 the inputs as the model says (on ice no input moves the robot), it does not: the error
 grows tick after tick however ``d`` moves, the estimate cancels the controller's own input
 changes (``u + d`` stays put while ``u`` runs to its bound) and winds up to its limit, and
-the robot leaves the slide with an estimate it then has to unlearn (measured on the MuJoCo
-robots' slippery patch: ``d`` at -0.8 and -1.0, the turn back to the path cut short). So,
+the robot leaves the slide with an estimate it then has to unlearn (the MuJoCo robots'
+slippery patch, docs/plants.md: the turn back to the path cut short). So,
 with ``eta_k = (S_1 + eps I)^-1 e_k`` and an error *significant* when
 ``e_k' e_k > SIGNIFICANCE n s^2`` (``s^2`` the regression's residual variance per row,
 ``n = 2`` rows):

@@ -67,8 +67,8 @@ class TimingModel:
 
 LOADED = TimingModel(stalls_per_second=0.8, stall_max=0.08, wake_mean=0.0003, work=0.0013,
                      latency=0.0003)
-"""A loaded 2-core machine as measured here (``kideepc demo --clock wall --load 2``: tick
-lateness median 0.2-0.3 ms, p99 8-76 ms, max 60-140 ms; tick work median 1.3 ms)."""
+"""A loaded 2-core machine: stalls, wake-up delay and tick work fitted to ``kideepc demo
+--clock wall --load 2`` (the fit's figures: docs/development.md, Design figures)."""
 
 
 class _Delays:

@@ -308,9 +308,9 @@ def _shut_down(node: Node) -> None:
 def freeze_heap() -> None:
     """Move every object alive now out of the garbage collector's reach (``gc.freeze``).
 
-    A full collection walks every tracked object: ~11 ms for a built controller on an idle
-    core, several times that on a busy one, at moments the collector picks. Start-up objects
-    (the problem, the solver, rclpy's) live until exit, so they need not be scanned; the
+    A full collection walks every tracked object, many times a tick's work for a built
+    controller (docs/development.md, Design figures), at moments the collector picks. Start-up
+    objects (the problem, the solver, rclpy's) live until exit, so they need not be scanned; the
     collector still runs for what the ticks allocate.
     """
     gc.collect()

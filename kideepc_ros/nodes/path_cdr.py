@@ -1,12 +1,12 @@
 """Publishing the controller's ``nav_msgs/Path`` of poses (n, 3) without rclpy's conversion.
 
-Converting a 31-pose Path from Python to its C struct costs about 0.3 ms, a quarter of a
-tick's non-solver work. Every such Path (frame ``odom``, pose k stamped ``t + k step``) has the
-same CDR layout, so :class:`PathSerializer` takes the bytes rmw produces for one, once, and
-afterwards only overwrites the stamps, positions and orientations through a numpy view, and
-:class:`PathPublisher` publishes them raw. The layout is checked at construction against
-``rclpy.serialization.serialize_message``; if it ever differs (another rmw, big-endian
-host), the ordinary message is published instead.
+Converting a 31-pose Path from Python to its C struct costs a large share of a tick's
+non-solver work (docs/development.md, Design figures). Every such Path (frame ``odom``, pose k
+stamped ``t + k step``) has the same CDR layout, so :class:`PathSerializer` takes the bytes rmw
+produces for one, once, and afterwards only overwrites the stamps, positions and orientations
+through a numpy view, and :class:`PathPublisher` publishes them raw. The layout is checked at
+construction against ``rclpy.serialization.serialize_message``; if it ever differs (another
+rmw, big-endian host), the ordinary message is published instead.
 """
 
 from __future__ import annotations

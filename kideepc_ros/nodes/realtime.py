@@ -1,13 +1,13 @@
 """Real-time scheduling for the wall-clock nodes: SCHED_FIFO for every thread of the process.
 
 On a machine with other work (planners, perception, a build), a timer callback of a normal
-process waits for the CPU: measured here with two CPU-bound processes on the two cores, a
-10 ms sleep woke up to 63 ms late (p99), against 10 ms under SCHED_FIFO. A late tick moves the
-controller's sample off its grid and delays the command, which the robot then feels as an
-input disturbance. Robot software raises the priority of its control loop for that reason
-(ros2_control's controller manager runs at SCHED_FIFO 50 and warns when it cannot); this does
-the same for ``controller`` and ``ugv_sim`` (the simulated base stands for hardware, which
-other work on the computer would not slow down).
+process waits for the CPU: beside a CPU-bound process per core its sleeps wake milliseconds
+late, now and then a tenth of a second, under SCHED_FIFO about on time (docs/development.md,
+Design figures). A late tick moves the controller's sample off its grid and delays the command,
+which the robot then feels as an input disturbance. Robot software raises the priority of its
+control loop for that reason (ros2_control's controller manager runs at SCHED_FIFO 50 and warns
+when it cannot); this does the same for ``controller`` and ``ugv_sim`` (the simulated base
+stands for hardware, which other work on the computer would not slow down).
 
 Every thread gets the priority, not only the caller: the odometry arrives on DDS's receive
 threads, created when the node was, before this runs.
