@@ -50,8 +50,8 @@ def build_solver(problem: Problem, solver: str, qp_solver: str = "daqp",
         if qp_solver == "osqp" and problem.name in ("kideepc", "deepc"):
             warnings.warn(
                 "parameter 'qp_solver' = osqp with 'hankel_form' = full: the condensed "
-                "Hessian is badly conditioned (about 1e14 at the paper's weights) and OSQP "
-                "failed about half the steps; use qp_solver daqp or hankel_form reduced",
+                "Hessian is badly conditioned and OSQP fails on many steps (docs/methods.md, "
+                "Solvers); use qp_solver daqp or hankel_form reduced",
                 RuntimeWarning, stacklevel=2)
         return RtiSolver(problem, qp_solver)
     if solver == "ipopt":

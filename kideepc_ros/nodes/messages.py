@@ -128,8 +128,8 @@ def path(poses: np.ndarray, stamp_ns: int, step_ns: int) -> Path:
 
 
 class PathBuffer:
-    """A reusable ``nav_msgs/Path`` in frame ``odom``: refilling it in place costs about a tenth
-    of building a new one (message construction dominates in rclpy), which matters at 20 Hz."""
+    """A reusable ``nav_msgs/Path`` in frame ``odom``, refilled in place every tick: rclpy's
+    message construction costs more than the refill (docs/development.md, Design figures)."""
 
     def __init__(self) -> None:
         self.msg = Path()
