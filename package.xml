@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>kideepc_ros</name>
-  <version>0.3.6</version>
+  <version>0.3.7</version>
   <description>Kinematics-Informed Data-Enabled Predictive Control (KiDeePC) for mobile robots:
     a CasADi controller node, a simulated UGV, MCAP recording and analysis, with conventional
     DeePC and model-based NMPC for comparison.</description>

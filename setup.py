@@ -8,7 +8,7 @@ PACKAGE = "kideepc_ros"
 
 setup(
     name=PACKAGE,
-    version="0.3.6",
+    version="0.3.7",
     packages=find_packages(exclude=["test", "test.*"]),
     package_data={"kideepc_ros": ["core/plants/models/*.xml", "view/layout.json"]},
     data_files=[

@@ -5,10 +5,12 @@ the learnt model on drives whose gains change with the operating point."""
 import numpy as np
 import pytest
 
+from kideepc_ros.core.config import ControllerSettings, SimSettings
 from kideepc_ros.core.experiment import run_closed_loop
 from kideepc_ros.core.input_disturbance import InputDisturbance
 from kideepc_ros.core.metrics import summarize
 from kideepc_ros.core.params import load_controller_settings, load_sim_settings
+from kideepc_ros.core.wall_clock import TimingModel, run_wall_clock
 
 A, B = 0.75, 0.25
 """First-order velocity model per channel: x_1 = a x_0 + b u_0 (the paper's lag, Ts / tau)."""
@@ -115,3 +117,48 @@ def test_offset_free_kideepc_closes_the_learnt_models_offset(plant):
     assert runs[0.5]["solver_failures"] == 0
     assert runs[0.5]["mean_error_m"] < 0.7 * runs[0.0]["mean_error_m"], runs
     assert runs[0.5]["max_error_m"] < 5.0 * runs[0.5]["mean_error_m"]
+
+
+def test_revised_pairs_teach_the_offset_where_the_tick_states_are_biased():
+    """Wall clock: the state at a tick is extrapolated (here 0.05 off in every tick), the
+    next tick revises it. Corrected against the tick states the estimate learns the bias
+    as an offset; corrected against the revised pairs (two ticks late) it learns the gain
+    error alone."""
+    phi, gain, bias = _phi(), np.array([0.8, 0.6]), np.array([0.05, -0.05])
+    u = np.array([0.5, 0.4])
+
+    def learnt(revised: bool) -> np.ndarray:
+        estimate = InputDisturbance(0.5, np.array([1.0, 1.0]), 2, revised=revised)
+        inputs, states = np.zeros((2, 2)), np.zeros((2, 5))  # the last 2 revised pairs
+        state = np.zeros(2)
+        for _ in range(80):
+            measured = state + bias  # what the tick sees
+            if revised:
+                estimate.correct(estimate.revise(phi, inputs, states), phi)
+            else:
+                estimate.correct(measured, phi)
+            estimate.predict(phi, np.concatenate([u, measured, [1.0]]))
+            inputs = np.vstack([inputs[1:], u])  # the next tick revises this one's pair
+            states = np.vstack([states[1:], np.concatenate([np.zeros(3), state])])
+            state = A * state + B * gain * u
+        return estimate.estimate
+
+    np.testing.assert_allclose(learnt(revised=True), (gain - 1.0) * u, atol=1e-6)
+    # x + b predicted from x + b: the error b (1 - a) is explained as b (1 - a) / b_u of input
+    np.testing.assert_allclose(learnt(revised=False), (gain - 1.0) * u + bias * (1 - A) / B,
+                               atol=1e-6)
+
+
+@pytest.mark.parametrize(("plant", "most"), [("lag", 1.03), ("slip", 0.7)])
+def test_on_the_wall_clock_the_estimate_pays_where_the_model_is_off_only(plant, most):
+    """Commands 2.1 ms after their tick, odometry 4 ms out of phase with it: on the paper's
+    plant (whose model is right) the estimate must cost next to nothing (1.08x the run without it
+    when it learnt from the extrapolated tick states, 0.996x from the revised pairs), on
+    slip (whose learnt gain is off) it must still close most of the offset (0.56x)."""
+    timing = TimingModel(work=0.0016, latency=0.0005, odom_phase=0.004)
+    sim = SimSettings(plant=plant)
+    with_it, without = (
+        summarize(run_wall_clock(ControllerSettings(disturbance_gain=gain), sim, 600, timing),
+                  600) for gain in (0.5, 0.0))
+    assert with_it["solver_failures"] == 0
+    assert with_it["mean_error_m"] < most * without["mean_error_m"], (with_it, without)

@@ -117,6 +117,10 @@ class RecedingHorizonController:
                                      N_INPUT, N_STATE) if depth else None)
         """The Hankel columns (3c) (None for NMPC); :attr:`data` keeps the samples."""
         self.recent = SlidingWindow(settings.t_ini, N_INPUT, N_STATE)
+        self._revised = (SlidingWindow(settings.t_ini + 2, N_INPUT, N_STATE)
+                         if self._disturbance is not None and self._disturbance.revised
+                         else None)
+        """Wall clock: the pairs the input-disturbance estimate learns from, as revised."""
         self._base_reference = reference or builtin_reference(
             settings.reference, settings.reference_size, settings.reference_period,
             settings.reference_stop)
@@ -265,8 +269,13 @@ class RecedingHorizonController:
                     self._record(u_prev, x_prev)
                 self._joins = on_grid
                 self.recent.push(u_prev, x_prev)
+                if self._revised is not None:
+                    self._revised.push(u_prev, x_prev)
         else:
             self._joins = False
+            pairs = []
+        if self._revised is not None and len(pairs) != 1:
+            self._disturbance.forget()  # its kept predictions no longer line up with the pairs
         if self._resync_needed:
             self._resync_needed -= 1
         collected = (self.columns.full if self.columns is not None
@@ -422,11 +431,16 @@ class RecedingHorizonController:
         iterations = settings.gn_iterations if self._solved_once else settings.warmup_iterations
         disturbance = self._disturbance
         if disturbance is not None and self.problem.lifted.basis.phi is not None:
-            applied = self.recent.inputs[-1].tolist()  # the input the error answers
+            phi = self.problem.lifted.basis.phi
+            if self._revised is None:  # the lock-step: the state at the tick is exact
+                measured, applied = state[N_KIN:], self.recent.inputs[-1]
+            else:  # the wall clock: the newest pair as revised (core/input_disturbance.py)
+                measured = disturbance.revise(phi, self._revised.inputs, self._revised.states)
+                applied = self._revised.inputs[-2]
             saturated = any(value <= low or value >= high for value, low, high in zip(
-                applied, settings.u_min, settings.u_max, strict=True))
-            disturbance.correct(state[N_KIN:], self.problem.lifted.basis.phi,
-                                self.problem.lifted.basis.residual_variance, saturated)
+                applied.tolist(), settings.u_min, settings.u_max, strict=True))
+            disturbance.correct(measured, phi, self.problem.lifted.basis.residual_variance,
+                                saturated)  # saturated: the input the error answers
         solution = self.solver.solve(self._w, data, iterations)
         plan = self._evaluate_plan(solution.w, solution.parameters) if solution.success else None
         solution, plan = self._settle(solution, plan, data)

@@ -49,7 +49,8 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
     """Collect T samples with the multi-sine, then track for ``steps`` steps.
 
     Args:
-        settings: controller settings.
+        settings: controller settings (``clock_mode`` is taken as ``sim``: the odometry is
+            exact at each tick, nothing to revise).
         plant_settings: simulated UGV settings (its Ts should equal the controller's).
         steps: number of tracking steps (the paper's Num = 5000), resync steps included.
         reference: optional reference path (default: the settings' built-in one).
@@ -67,8 +68,8 @@ def run_closed_loop(settings: ControllerSettings, plant_settings: SimSettings, s
     """
     if pace_wait not in ("sleep", "spin"):
         raise ValueError(f"pace_wait must be 'sleep' or 'spin', not {pace_wait!r}")
-    settings = dataclasses.replace(settings, kinematics=lockstep_kinematics(settings,
-                                                                             plant_settings))
+    settings = dataclasses.replace(settings, clock_mode="sim",
+                                   kinematics=lockstep_kinematics(settings, plant_settings))
     supervisor = Supervisor(settings, RecedingHorizonController(settings, reference,
                                                                 true_model(plant_settings)))
     plant = make_plant(plant_settings)

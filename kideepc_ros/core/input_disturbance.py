@@ -17,6 +17,15 @@ predicted rows' response to a persistent input offset and ``S_1`` its first step
 The prediction then adds ``S d`` to the velocities the kinematics (3d) integrate; the
 inputs themselves, and so their bounds, are untouched.
 
+On the wall clock the state at a tick is extrapolated from the last odometry sample before
+it; the next tick revises it (interpolated between the samples around it, with the input
+the plant really had) before it enters the windows. The extrapolation's error follows the
+robot's accelerations, so an estimate corrected against it learnt a slowly varying
+"offset" that S d then carried over the whole horizon. There (``revised=True``) the error
+is that of the pairs as revised: at tick t, the prediction made at t - 2 of x_dyn at t - 1,
+recomputed from the revised window, against the revised x_dyn at t - 1 (one tick later
+than on the lock-step, whose measurements are exact at the tick).
+
 Anti-windup: a slide is not an offset. Under its own model (the plant acts on ``u + d``, d
 constant) the correction contracts the error, ``e_{k+1} = (1 - gain) e_k``, from its first
 correction on (a plant delay can let it grow a tick). When the plant does not respond to
@@ -48,7 +57,7 @@ import math
 
 import numpy as np
 
-from .model import N_DYN, N_INPUT
+from .model import N_DYN, N_INPUT, N_KIN
 
 SENSITIVITY_RIDGE = 1e-3
 """``eps`` of the update, against a first-step response that a delay makes small."""
@@ -70,12 +79,17 @@ class InputDisturbance:
         gain: the observer's gain per tick, in (0, 1].
         limit: ``|d|`` is clipped to this per input (2,), e.g. half the input range.
         input_regressors: how many regressors are inputs (``m L``, the first ones).
+        revised: correct from the pairs as revised at the next tick (the wall clock, see
+            the module), through :meth:`revise`, instead of from the state at the tick.
     """
 
-    def __init__(self, gain: float, limit: np.ndarray, input_regressors: int) -> None:
+    def __init__(self, gain: float, limit: np.ndarray, input_regressors: int,
+                 revised: bool = False) -> None:
         self.gain = gain
         self.limit = np.asarray(limit, dtype=float)
         self.input_regressors = input_regressors
+        self.revised = revised
+        self._regressors: list[np.ndarray] = []  # revised: those of the last two predictions
         self.estimate = np.zeros(N_INPUT)
         self._prediction: np.ndarray | None = None
         self._map: np.ndarray | None = None
@@ -154,12 +168,45 @@ class InputDisturbance:
 
     def predict(self, phi: np.ndarray, regressors: np.ndarray) -> None:
         """The model's prediction of the next ``x_dyn`` from ``regressors`` (measured window,
-        the inputs applied and planned, 1), the estimate included."""
+        the inputs applied and planned, 1), the estimate included; ``revised``: the
+        regressors are kept for :meth:`revise` instead."""
+        if self.revised:
+            self._regressors = [*self._regressors[-1:], regressors]
+            return
         self._prediction = (phi[:N_DYN] @ regressors
                             + self.response(phi)[:N_DYN] @ self.estimate)
+
+    def revise(self, phi: np.ndarray, inputs: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """``revised``: the prediction :meth:`correct` checks, made two ticks before from the
+        revised pairs, and the revised ``x_dyn`` it predicted.
+
+        Args:
+            phi: the regression's map.
+            inputs, states: the last ``T_ini + 2`` revised pairs, ``u`` (T_ini + 2, 2) and
+                ``x`` (T_ini + 2, 5), oldest first, pushed one a tick since those
+                predictions (else :meth:`forget` was called).
+
+        Returns:
+            The revised ``x_dyn`` (2,) of the newest pair; without two kept predictions
+            there is nothing to check and :meth:`correct` does nothing.
+        """
+        measured = states[-1, N_KIN:]
+        if len(self._regressors) < 2:
+            self._prediction = None
+            return measured
+        t_ini = inputs.shape[0] - 2
+        regressors = self._regressors[0].copy()
+        regressors[:N_INPUT * t_ini] = inputs[:t_ini].ravel()  # the past, as applied
+        regressors[N_INPUT * t_ini:N_INPUT * (t_ini + 1)] = inputs[t_ini]  # the first input
+        first = self.input_regressors
+        regressors[first:first + N_DYN * (t_ini + 1)] = states[:t_ini + 1, N_KIN:].ravel()
+        self._prediction = (phi[:N_DYN] @ regressors
+                            + self.response(phi)[:N_DYN] @ self.estimate)
+        return measured
 
     def forget(self) -> None:
         """No prediction to correct from (a gap, a failed solve): the next tick only
         predicts, and the next error is compared with none before it."""
         self._prediction = None
+        self._regressors = []
         self._last_size, self._last_error = 0.0, (0.0, 0.0)

@@ -143,7 +143,7 @@ def build_kideepc_reduced(settings: ControllerSettings) -> Problem:
         assert np.array_equal(np.setdiff1d(np.arange(n_rows), regressors), x_future)
         structure.disturbance = InputDisturbance(
             settings.disturbance_gain, 0.5 * (np.array(settings.u_max) - settings.u_min),
-            N_INPUT * window)
+            N_INPUT * window, revised=settings.clock_mode == "wall")
 
     def plan_outputs(g, p_nl_sym, p_lin):
         x_dyn_now = g[x_now.tolist()] if fitted else p_nl_sym[:N_DYN]
