@@ -116,11 +116,10 @@ class RecedingHorizonController:
         self.columns = (ColumnWindow(settings.data_length - depth + 1, depth, settings.window,
                                      N_INPUT, N_STATE) if depth else None)
         """The Hankel columns (3c) (None for NMPC); :attr:`data` keeps the samples."""
-        self.recent = SlidingWindow(settings.t_ini, N_INPUT, N_STATE)
-        self._revised = (SlidingWindow(settings.t_ini + 2, N_INPUT, N_STATE)
-                         if self._disturbance is not None and self._disturbance.revised
-                         else None)
-        """Wall clock: the pairs the input-disturbance estimate learns from, as revised."""
+        self.recent = SlidingWindow(settings.t_ini + 2, N_INPUT, N_STATE)
+        """The last T_ini + 2 pairs: the initial window (3e) is the last T_ini; on the wall
+        clock the input-disturbance estimate learns from all of them, as revised."""
+        self._revises = self._disturbance is not None and self._disturbance.revised
         self._base_reference = reference or builtin_reference(
             settings.reference, settings.reference_size, settings.reference_period,
             settings.reference_stop)
@@ -269,12 +268,10 @@ class RecedingHorizonController:
                     self._record(u_prev, x_prev)
                 self._joins = on_grid
                 self.recent.push(u_prev, x_prev)
-                if self._revised is not None:
-                    self._revised.push(u_prev, x_prev)
         else:
             self._joins = False
             pairs = []
-        if self._revised is not None and len(pairs) != 1:
+        if self._revises and len(pairs) != 1:
             self._disturbance.forget()  # its kept predictions no longer line up with the pairs
         if self._resync_needed:
             self._resync_needed -= 1
@@ -425,18 +422,20 @@ class RecedingHorizonController:
         window = self.data  # frozen after collection when hankel_update is fixed
         references = self._reference_at(self._offsets)  # k = 0..N in one interpolation
         reference_window = references[1:]
-        data = StepData(window.inputs, window.states, self.recent.inputs,
-                        np.concatenate((self.recent.states, state[None])), reference_window,
+        recent = self.recent
+        past = -settings.t_ini
+        data = StepData(window.inputs, window.states, recent.inputs[past:],
+                        np.concatenate((recent.states[past:], state[None])), reference_window,
                         self.columns)
         iterations = settings.gn_iterations if self._solved_once else settings.warmup_iterations
         disturbance = self._disturbance
         if disturbance is not None and self.problem.lifted.basis.phi is not None:
             phi = self.problem.lifted.basis.phi
-            if self._revised is None:  # the lock-step: the state at the tick is exact
-                measured, applied = state[N_KIN:], self.recent.inputs[-1]
+            if not self._revises:  # the lock-step: the state at the tick is exact
+                measured, applied = state[N_KIN:], recent.inputs[-1]
             else:  # the wall clock: the newest pair as revised (core/input_disturbance.py)
-                measured = disturbance.revise(phi, self._revised.inputs, self._revised.states)
-                applied = self._revised.inputs[-2]
+                measured = disturbance.revise(phi, recent.inputs, recent.states)
+                applied = recent.inputs[-2]
             saturated = any(value <= low or value >= high for value, low, high in zip(
                 applied.tolist(), settings.u_min, settings.u_max, strict=True))
             disturbance.correct(measured, phi, self.problem.lifted.basis.residual_variance,
