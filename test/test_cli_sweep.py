@@ -66,3 +66,33 @@ def test_ray_gives_the_process_pool_figures_to_the_last_digit(tmp_path, lag_swee
     assert ray["reused"] == 0
     assert figures(ray) == figures(pool) and ray["table"] == pool["table"]
     assert (tmp_path / "ray" / "sweep.md").read_text() == (lag_sweep / "sweep.md").read_text()
+
+
+def test_set_changes_every_run_and_is_part_of_the_stored_key(tmp_path, lag_sweep):
+    job = {"plant": "lag", "period": 40.0, "method": "kideepc", "level": (0.0, 0.0),
+           "seed": 0, "steps": 40}
+    store = CellStore(tmp_path / "cells", None, None)
+    assert store.key({**job, "set": {}, "sim_set": {}}) == store.key(job)  # old cells stay
+    assert store.key({**job, "set": {"data_length": 300}}) != store.key(job)
+    assert store.key({**job, "sim_set": {"tau_v": 0.4}}) != store.key(job)
+    longer = sweep(tmp_path / "longer", "--methods", "kideepc", "--noise", "0:0", "--seeds", "1",
+                   "--set", "data_length=300", "--sim-set", "tau_v=0.4")
+    default = json.loads((lag_sweep / "sweep.json").read_text())
+    assert longer["set"] == {"data_length": 300} and longer["sim_set"] == {"tau_v": 0.4}
+    run, = longer["runs"]
+    same_cell, = [r for r in default["runs"]
+                  if r["method"] == "kideepc" and r["pose_std"] == 0 and r["seed"] == 0]
+    assert run["mean_error_m"] != same_cell["mean_error_m"]  # another collection, another lag
+    header = (tmp_path / "longer" / "sweep.md").read_text().splitlines()[0]
+    assert "--set data_length=300 in every run." in header
+    assert "--sim-set tau_v=0.4 in every run." in header
+    stored, = (tmp_path / "longer" / "cells").glob("*.json")
+    assert json.loads(stored.read_text())["job"]["set"] == {"data_length": 300}
+
+
+def test_a_bad_set_fails_before_any_run_naming_the_parameter(tmp_path, capsys):
+    assert main([*ARGS, "--out", str(tmp_path / "bad"), "--set", "data_length=-3"]) != 0
+    assert "parameter 'data_length' must be >= 2" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+    assert main([*ARGS, "--out", str(tmp_path / "bad"), "--set", "horizon"]) != 0
+    assert "--set: 'horizon' is not NAME=VALUE" in capsys.readouterr().err

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.config import ConfigError
+from ..core.params import load_yaml
 from ..report.comparison import json_safe
 
 
@@ -81,3 +82,15 @@ def empty_directory(path: Path, what: str = "--out") -> Path:
     if path.exists() and (not path.is_dir() or any(path.iterdir())):
         raise ConfigError(f"{what} {path} exists and is not an empty directory; choose another")
     return path
+
+
+def assignments(items: list[str], option: str) -> dict[str, Any]:
+    """``NAME=VALUE`` pairs (VALUE as YAML) of a repeatable ``option`` -> overrides; the
+    names and values are validated where the settings are loaded."""
+    overrides = {}
+    for item in items:
+        name, separator, value = item.partition("=")
+        if not separator or not name.strip():
+            raise ConfigError(f"{option}: {item!r} is not NAME=VALUE")
+        overrides[name.strip()] = load_yaml(value)
+    return overrides

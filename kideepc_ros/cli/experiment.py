@@ -19,7 +19,7 @@ from ..core.dimensions import path_options
 from ..core.disturbance import RATIO, UNDISTURBED, episodes, has_disturbance
 from ..core.experiment import PlantChange, run_closed_loop
 from ..core.metrics import recovery, summarize
-from ..core.params import load_controller_settings, load_sim_settings, load_yaml, read_params_file
+from ..core.params import load_controller_settings, load_sim_settings, read_params_file
 from ..core.reference import TimedPath, reference_from_path
 from ..core.trace import Trace
 from ..core.wall_clock import LOADED, TimingModel, run_wall_clock
@@ -27,6 +27,7 @@ from ..report import comparison, plots
 from ..report.environment import machine_info
 from .common import (
     HelpFormatter,
+    assignments,
     no_progress,
     non_negative_int,
     plain,
@@ -116,17 +117,6 @@ def _plant_change(text: str) -> PlantChange:
     return PlantChange(*values)
 
 
-def _assignments(items: list[str], option: str) -> dict:
-    """``NAME=VALUE`` pairs (VALUE as YAML) -> overrides; validated when loaded."""
-    overrides = {}
-    for item in items:
-        name, separator, value = item.partition("=")
-        if not separator or not name.strip():
-            raise ConfigError(f"{option}: {item!r} is not NAME=VALUE")
-        overrides[name.strip()] = load_yaml(value)
-    return overrides
-
-
 def _numbers(line: str) -> bool:
     try:
         [float(cell) for cell in line.split(",")]
@@ -198,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the experiment; exit status 0 (a ConfigError: 2, mapped by :func:`cli.main`)."""
     method = args.method or _config_method(args.config) or "all"
     methods = METHODS if method == "all" else (method,)
-    overrides: dict = _assignments(args.set, "--set")
+    overrides: dict = assignments(args.set, "--set")
     if args.solver:
         overrides["solver"] = args.solver
     if args.qp_solver:
@@ -212,7 +202,7 @@ def run(args: argparse.Namespace) -> int:
     sim_overrides: dict = {} if args.seed is None else {"noise_seed": args.seed}
     if args.plant:
         sim_overrides["plant"] = args.plant
-    sim_overrides.update(_assignments(args.sim_set, "--sim-set"))
+    sim_overrides.update(assignments(args.sim_set, "--sim-set"))
     plant = load_sim_settings(args.sim_config, sim_overrides)
     twin = (load_sim_settings(args.sim_config, {**sim_overrides, **UNDISTURBED})
             if has_disturbance(plant) and not args.timing else None)

@@ -5,6 +5,8 @@ on the named plant, with the plant's odometry noise set to the level's standard 
 and the seed as the noise seed (the excitation stays the configured one, so every run
 collects the same input). A method is ``kideepc``, ``kideepc/full`` (the paper's full
 Hankel form), ``deepc``, ``nmpc`` (= ``nmpc/nominal``), ``nmpc/identified`` or ``nmpc/true``.
+``--set`` and ``--sim-set`` change a controller or ugv_sim parameter in every run (the
+method's own parameters, the loop period, the plant and the noise level still win).
 The error is measured on the true position. Writes ``DIR/sweep.json`` (every run),
 ``DIR/sweep.md`` (per method and level: mean error over the seeds, its spread, the worst seed,
 failures) and ``DIR/sweep.png`` (mean error against noise, the NMPC under the same noise drawn
@@ -37,7 +39,7 @@ from .. import __version__
 from ..core.config import ConfigError, SimSettings, choices
 from ..report.comparison import json_safe
 from ..report.markdown import table as markdown_table
-from .common import HelpFormatter, no_progress, plain, positive_int, write_json
+from .common import HelpFormatter, assignments, no_progress, plain, positive_int, write_json
 
 DEFAULT_LEVELS = "0:0,0.002:0.005,0.01:0.01"
 
@@ -74,6 +76,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help="parallel processes")
     parser.add_argument("--config", type=Path, help="controller params YAML")
     parser.add_argument("--sim-config", type=Path, help="ugv_sim params YAML")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="set a controller parameter in every run (YAML value; "
+                        "repeatable), e.g. 'data_length=300'")
+    parser.add_argument("--sim-set", action="append", default=[], metavar="NAME=VALUE",
+                        help="set a ugv_sim parameter in every run (YAML value; "
+                        "repeatable), e.g. 'delay_steps=3'")
     parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                         help="run on a Ray cluster at ADDRESS (e.g. ray://head:10001 or "
                         "auto); without ADDRESS a local Ray; needs the 'cluster' extra")
@@ -106,9 +114,10 @@ def one_run(job: dict[str, Any]) -> dict[str, Any]:
     from ..core.params import load_controller_settings, load_sim_settings
 
     settings = load_controller_settings(job["config"], {
-        **VARIANTS[job["method"]], "reference_period": job["period"]})
+        **job.get("set", {}), **VARIANTS[job["method"]], "reference_period": job["period"]})
     pose, twist = job["level"]
     plant = load_sim_settings(job["sim_config"], {
+        **job.get("sim_set", {}),
         "pose_noise_std": [pose, pose, pose], "twist_noise_std": [twist, twist],
         "noise_seed": job["seed"], **plant_overrides(job["plant"])})
     summary = summarize(run_closed_loop(settings, plant, job["steps"]))
@@ -125,8 +134,12 @@ def run(args: argparse.Namespace) -> int:
     plants = _names(args.plants, "--plants", plant_names())
     periods = _periods(args.periods)
     levels = parse_levels(args.noise)
+    changed = {"set": assignments(args.set, "--set"),
+               "sim_set": assignments(args.sim_set, "--sim-set")}
+    changed = {name: values for name, values in changed.items() if values}
     jobs = [{"plant": plant, "period": period, "method": m, "level": level, "seed": seed,
-             "steps": args.steps, "config": args.config, "sim_config": args.sim_config}
+             "steps": args.steps, "config": args.config, "sim_config": args.sim_config,
+             **changed}
             for plant in plants for period in periods for m in methods for level in levels
             for seed in range(args.seeds)
             if not (m == "nmpc/true" and plant.startswith("mujoco"))]  # no closed form
@@ -148,10 +161,10 @@ def run(args: argparse.Namespace) -> int:
                              methods.index(r["method"]), r["pose_std"], r["twist_std"],
                              r["seed"]))
     table = aggregate(rows)
-    report = {"steps": args.steps, "seeds": args.seeds, "levels": levels, "runs": rows,
-              "table": table, "reused": len(jobs) - len(pending)}
+    report = {"steps": args.steps, "seeds": args.seeds, "levels": levels, **changed,
+              "runs": rows, "table": table, "reused": len(jobs) - len(pending)}
     write_json(args.out / "sweep.json", report)
-    text = markdown(table, args.steps, args.seeds)
+    text = markdown(table, args.steps, args.seeds, changed)
     (args.out / "sweep.md").write_text(text)
     (args.out / "sweep_by_method.md").write_text(by_method(table, methods))
     plot(args.out / "sweep.png", table)
@@ -164,9 +177,10 @@ def run(args: argparse.Namespace) -> int:
 class CellStore:
     """Finished runs as one JSON file each, keyed by the job and the configuration it read.
 
-    The key hashes the job's plant, period, method, noise level, seed and steps, the package
-    version and the contents of the params files (not their paths), so an edited
-    configuration is run anew and a moved one is not.
+    The key hashes the job's plant, period, method, noise level, seed and steps, its
+    ``--set`` and ``--sim-set`` values (where given), the package version and the contents of
+    the params files (not their paths), so an edited configuration is run anew and a moved
+    one is not.
     """
 
     def __init__(self, directory: Path, config: Path | None, sim_config: Path | None) -> None:
@@ -178,6 +192,7 @@ class CellStore:
         """The job's file name stem: a SHA-256 of what decides its result."""
         decides = {name: job[name] for name in ("plant", "period", "method", "level",
                                                 "seed", "steps")}
+        decides.update({name: job[name] for name in ("set", "sim_set") if job.get(name)})
         text = json.dumps({**decides, **self._files}, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:24]
 
@@ -304,8 +319,10 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return table
 
 
-def markdown(table: list[dict[str, Any]], steps: int, seeds: int) -> str:
-    """The sweep as a markdown table."""
+def markdown(table: list[dict[str, Any]], steps: int, seeds: int,
+             changed: dict[str, dict[str, Any]] | None = None) -> str:
+    """The sweep as a markdown table; ``changed``: the ``set`` / ``sim_set`` overrides every
+    run had, named in the header."""
     rows = [[t["plant"], f"{t['period']:g}", t["method"], f"{t['pose_std']:g}",
              f"{t['twist_std']:g}", f"{t['mean_error_m']:.4f}", f"{t['std_error_m']:.4f}",
              f"{t['worst_seed_error_m']:.4f}", f"{t['max_error_m']:.4f}",
@@ -313,7 +330,10 @@ def markdown(table: list[dict[str, Any]], steps: int, seeds: int) -> str:
              f"{t['vs_nmpc']:.2f}x" if t["vs_nmpc"] else "–"] for t in table]
     lines = [f"{steps} tracking steps a run, {seeds} noise seeds a level; error on the true "
              "position; 'vs NMPC' = mean error / the true-model NMPC's (nmpc/true) in the "
-             "same cell, where run, else the nominal NMPC's.", "",
+             "same cell, where run, else the nominal NMPC's."
+             + "".join(f" --{option.replace('_', '-')} " + ", ".join(
+                 f"{name}={value}" for name, value in values.items()) + " in every run."
+                 for option, values in (changed or {}).items()), "",
              *markdown_table(["plant", "loop [s]", "method", "pose std [m, rad]",
                               "twist std [m/s, rad/s]", "mean error [m]", "spread (std) [m]",
                               "worst seed [m]", "max error [m]", "failures", "mean abs Δu",
