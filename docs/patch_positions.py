@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from kideepc_ros.core.config import SimSettings
-from kideepc_ros.core.disturbance import episodes
+from kideepc_ros.core.disturbance import UNDISTURBED, episodes
 from kideepc_ros.core.experiment import run_closed_loop
 from kideepc_ros.core.params import load_controller_settings, load_sim_settings
 from kideepc_ros.core.trace import Trace
@@ -42,7 +42,8 @@ CLEARANCE = 0.2
 """How close the collection's path may come to a patch (m)."""
 
 STEPS = 1500
-SAMPLE_TIME = 0.05
+SAMPLE_TIME = load_controller_settings(None).sample_time
+"""The controller period Ts of the packaged configuration (s)."""
 
 
 def closed_loop(job: tuple[str, str, list[float] | None]) -> tuple[Trace, SimSettings]:
@@ -50,7 +51,7 @@ def closed_loop(job: tuple[str, str, list[float] | None]) -> tuple[Trace, SimSet
     robot, method, patch = job
     settings = load_controller_settings(None, METHODS[method])
     plant = load_sim_settings(None, {"plant": "mujoco", "mujoco_robot": robot,
-                                     "slippery_patch": patch or [0.0, 0.0, 0.0, 0.0, 1.0]})
+                                     "slippery_patch": patch or UNDISTURBED["slippery_patch"]})
     return run_closed_loop(settings, plant, STEPS), plant
 
 
