@@ -125,6 +125,23 @@ def test_true_model_nmpc_and_kideepc_track_plants_of_other_order(plant):
     assert learnt["max_error_m"] < 5.0 * learnt["mean_error_m"]
 
 
+def test_a_slow_drive_is_learnt_with_the_longer_initial_window():
+    """A second-order drive slower than the family's (omega_n 4 rad/s, zeta 0.7): the
+    paper's T_ini = 5 and T = 150 track well off the true-model bound, T_ini = 10 with a
+    15 s collection close to it (docs/plants.md, Slow drives)."""
+    sim = settings("second_order", drive_frequency=[4.0, 4.0], drive_damping=[0.7, 0.7])
+    bound = summarize(run_closed_loop(
+        load_controller_settings(overrides={"method": "nmpc", "nmpc_model": "true"}), sim,
+        400))["mean_error_m"]
+    paper = summarize(run_closed_loop(load_controller_settings(), sim, 400))
+    longer = summarize(run_closed_loop(
+        load_controller_settings(overrides={"t_ini": 10, "data_length": 300}), sim, 400))
+    assert paper["mean_error_m"] > 1.4 * bound
+    assert longer["solver_failures"] == 0
+    assert longer["mean_error_m"] < 1.15 * bound
+    assert longer["max_error_m"] < 5.0 * longer["mean_error_m"]
+
+
 def test_the_blended_handover_takes_the_20_s_loops_start_without_a_peak():
     """The 20 s figure-eight starts at 0.89 m/s, beyond every ending of the multi-sine:
     blended into that speed the collection hands the delayed drive over without a peak
