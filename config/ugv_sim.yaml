@@ -34,6 +34,10 @@ ugv_sim:
     mujoco_robot: jackal
     # mujoco plant: physics time step (implicitfast). [double] unit: s; >= 0.0001, <= 0.005
     mujoco_timestep: 0.002
+    # mujoco plant: each wheel's speed loop: velocity (the packaged proportional servo, torque kv (target - speed): a first-order lag) or pi (an integrating servo, MuJoCo's intvelocity: torque kp (integrated target - wheel angle) - kd speed, a second-order response set by mujoco_wheel_loop). [string] unit: -; one of velocity|pi
+    mujoco_wheel_servo: velocity
+    # mujoco plant, pi servo: natural frequency and damping ratio of each wheel's speed loop on the robot's straight-line inertia. [double[]] unit: rad/s, -; > 0.0, <= 100.0
+    mujoco_wheel_loop: [6.0, 0.5]
     # mujoco plant: an external force on the chassis: start (plant time), duration, world (f_x, f_y); duration 0: none. [double[]] unit: s, s, N, N
     push: [0.0, 0.0, 0.0, 0.0]
     # mujoco plant: a region (x_min, y_min, x_max, y_max) where the wheels' friction is scaled by the last value; an empty region: none. [double[]] unit: m, m, m, m, -

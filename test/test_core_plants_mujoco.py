@@ -200,3 +200,49 @@ def test_commands_map_to_clipped_wheel_targets():
 def test_unknown_robot_is_refused():
     with pytest.raises(ValueError, match="unknown mujoco_robot"):
         make("husky")
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_the_pi_wheel_servo_overshoots_and_settles_on_the_target(robot):
+    """The integrating servo answers a speed step as a second-order loop of
+    ``mujoco_wheel_loop`` (omega_n 6 rad/s, zeta 0.5: about 16 % overshoot), the packaged
+    velocity servo as a first-order lag (no overshoot); both settle on the command."""
+    lag = run(make(robot), (0.5, 0.0), 3.0)[:, 3]
+    loop = run(make(robot, mujoco_wheel_servo="pi"), (0.5, 0.0), 3.0)[:, 3]
+    assert lag.max() < 0.505 and np.all(np.diff(lag) > -1e-4)  # monotone
+    assert 0.55 < loop.max() < 0.61  # 0.5 (1 + exp(-pi zeta / sqrt(1 - zeta^2)))
+    assert abs(loop[-1] - lag[-1]) < 0.005  # the same steady speed (the rolling radius)
+
+
+def test_the_pi_wheel_servo_gains_follow_the_straight_line_inertia():
+    """kp = J omega_n^2 and kd = 2 zeta omega_n J, J the inertia one wheel drives (the
+    packaged velocity servos are kv = J / 0.2 s, by their design)."""
+    from kideepc_ros.core.plants.mujoco_robot import build_model, straight_line_inertia
+
+    settings = SimSettings(plant="mujoco", mujoco_robot="jackal", mujoco_wheel_servo="pi",
+                           mujoco_wheel_loop=[8.0, 0.7])
+    inertia = straight_line_inertia(build_model(SimSettings(plant="mujoco")))
+    packaged = build_model(SimSettings(plant="mujoco")).actuator_gainprm[0, 0]
+    assert inertia == pytest.approx(0.2 * packaged, rel=2e-3)
+    model = build_model(settings)
+    assert model.actuator_gainprm[0, 0] == pytest.approx(inertia * 64.0)
+    assert model.actuator_biasprm[0, 2] == pytest.approx(-2.0 * 0.7 * 8.0 * inertia)
+    assert model.na == 2  # one integrator a wheel
+
+
+def test_kideepc_learns_the_pi_servo_robot_that_the_identified_model_misses():
+    """Behind PI wheel servos the speed answers as a second-order loop; the identified
+    NMPC's ARX(1, 1, d) model (a first-order lag) cannot hold it, KiDeePC learns it from
+    the same collection (docs/plants.md, Wheel servos)."""
+    from kideepc_ros.core.experiment import run_closed_loop
+    from kideepc_ros.core.metrics import summarize
+    from kideepc_ros.core.params import load_controller_settings
+
+    robot = SimSettings(plant="mujoco", mujoco_robot="jackal", mujoco_wheel_servo="pi")
+    learnt = summarize(run_closed_loop(load_controller_settings(), robot, 400))
+    identified = summarize(run_closed_loop(load_controller_settings(
+        overrides={"method": "nmpc", "nmpc_model": "identified"}), robot, 400))
+    assert learnt["solver_failures"] == 0
+    assert learnt["mean_error_m"] < 0.005
+    assert learnt["mean_error_m"] < 0.4 * identified["mean_error_m"]
+    assert learnt["max_error_m"] < 5.0 * learnt["mean_error_m"]

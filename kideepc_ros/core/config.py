@@ -318,6 +318,18 @@ class SimSettings:
                               choices=("turtlebot3", "jackal"))
     mujoco_timestep: float = _spec(0.002, "s", "mujoco plant: physics time step "
                                    "(implicitfast)", low=0.0001, high=0.005)
+    mujoco_wheel_servo: str = _spec("velocity", "-", "mujoco plant: each wheel's speed loop: "
+                                    "velocity (the packaged proportional servo, torque kv "
+                                    "(target - speed): a first-order lag) or pi (an "
+                                    "integrating servo, MuJoCo's intvelocity: torque kp "
+                                    "(integrated target - wheel angle) - kd speed, a "
+                                    "second-order response set by mujoco_wheel_loop)",
+                                    choices=("velocity", "pi"))
+    mujoco_wheel_loop: list[float] = _spec([6.0, 0.5], "rad/s, -", "mujoco plant, pi servo: "
+                                           "natural frequency and damping ratio of each "
+                                           "wheel's speed loop on the robot's straight-line "
+                                           "inertia", low=0.0, high=100.0, length=2,
+                                           low_open=True)
     push: list[float] = _spec([0.0, 0.0, 0.0, 0.0], "s, s, N, N", "mujoco plant: an external "
                               "force on the chassis: start (plant time), duration, world "
                               "(f_x, f_y); duration 0: none", length=4)

@@ -51,6 +51,11 @@ drags) and sprung (a soft contact, so the wheels keep about 70 % of the weight w
 at each end); time step ``SimSettings.mujoco_timestep`` (default 2 ms), ``implicitfast``,
 elliptic friction cones.
 
+Wheel servos (``mujoco_wheel_servo``): ``velocity``, the packaged proportional servo above
+(a first-order lag), or ``pi``, an integrating servo whose speed answers as a second-order
+loop with the natural frequency and damping of ``mujoco_wheel_loop`` (:func:`build_model`),
+as a real base's PI speed loop does.
+
 Disturbances, all in plant time (the physics clock, whole physics steps since the start):
 ``push`` (a world-frame force on the chassis's centre of mass through ``xfrc_applied``),
 ``slippery_patch`` (the wheels' sliding friction scaled while the axle centre is inside a
@@ -110,6 +115,50 @@ def model_xml(robot: str) -> str:
     return resources.files(__package__).joinpath("models", f"{robot}.xml").read_text()
 
 
+def straight_line_inertia(model: mujoco.MjModel) -> float:
+    """The inertia one wheel's servo drives when the robot runs straight (kg m^2).
+
+    ``J_eff = J_wheel + m r^2 / 2``: the left wheel's inertia about its axle plus its
+    half of the robot's mass ``m`` at the wheel radius ``r`` (the packaged servos' gains
+    are set from it, see the module).
+    """
+    wheel = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "left_wheel")
+    joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "left_wheel")
+    frame = np.empty(9)
+    mujoco.mju_quat2Mat(frame, model.body_iquat[wheel])
+    axis = frame.reshape(3, 3).T @ model.jnt_axis[joint]  # the axle in the principal frame
+    wheel_inertia = float(np.sum(model.body_inertia[wheel] * axis * axis))
+    chassis = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "chassis")
+    geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "left_wheel")
+    radius = float(model.geom_size[geom, 0])
+    return wheel_inertia + 0.5 * float(model.body_subtreemass[chassis]) * radius * radius
+
+
+def build_model(settings: SimSettings) -> mujoco.MjModel:
+    """The packaged robot's model with the settings' physics time step and wheel servo.
+
+    ``mujoco_wheel_servo: pi`` turns each wheel's ``velocity`` actuator into an
+    ``intvelocity`` one (MjSpec ``set_to_intvelocity``): the activation integrates the
+    speed target into an angle target, and the torque ``kp (angle target - angle) - kd
+    speed`` (clamped to the same ``forcerange``) gives the speed the response
+    ``omega_n^2 / (s^2 + 2 zeta omega_n s + omega_n^2)`` on the straight-line inertia
+    ``J``, with ``kp = J omega_n^2`` and ``kd = 2 zeta omega_n J`` (``mujoco_wheel_loop``).
+    That is the shape of a real base's PI speed loop, which leaves no steady speed error.
+    The integrator is not limited, since a wheel turns without end, so it winds up while
+    the torque saturates.
+    """
+    spec = mujoco.MjSpec.from_string(model_xml(settings.mujoco_robot))
+    if settings.mujoco_wheel_servo == "pi":
+        inertia = straight_line_inertia(spec.compile())
+        frequency, damping = (float(x) for x in settings.mujoco_wheel_loop)
+        for actuator in spec.actuators:
+            actuator.set_to_intvelocity(kp=inertia * frequency * frequency,
+                                        kv=2.0 * damping * frequency * inertia)
+    model = spec.compile()
+    model.opt.timestep = settings.mujoco_timestep
+    return model
+
+
 class MujocoPlant(Plant):
     """A MuJoCo differential-drive robot with state ``[p_x, p_y, theta, v, omega]``.
 
@@ -123,14 +172,14 @@ class MujocoPlant(Plant):
     ----------
     settings : SimSettings
         ``sample_time`` (s), ``initial_pose`` (m, m, rad), ``u_min``/``u_max``,
-        ``mujoco_robot``, ``mujoco_timestep`` (s), ``push``, ``slippery_patch`` and
-        ``weak_motor`` (see :class:`~kideepc_ros.core.config.SimSettings`).
+        ``mujoco_robot``, ``mujoco_timestep`` (s), ``mujoco_wheel_servo``,
+        ``mujoco_wheel_loop``, ``push``, ``slippery_patch`` and ``weak_motor`` (see
+        :class:`~kideepc_ros.core.config.SimSettings`).
     """
 
     def __init__(self, settings: SimSettings) -> None:
         super().__init__(settings)
-        model = mujoco.MjModel.from_xml_string(model_xml(settings.mujoco_robot))
-        model.opt.timestep = settings.mujoco_timestep
+        model = build_model(settings)
         self.model = model
         """The MuJoCo model (its friction and force limits change under the disturbances)."""
         self.data = mujoco.MjData(model)
