@@ -13,7 +13,15 @@ import numpy as np
 import pytest
 
 from kideepc_ros.core.config import SimSettings
-from kideepc_ros.core.plants.mujoco_robot import ROBOTS, MujocoPlant
+from kideepc_ros.core.experiment import run_closed_loop
+from kideepc_ros.core.metrics import summarize
+from kideepc_ros.core.params import load_controller_settings
+from kideepc_ros.core.plants.mujoco_robot import (
+    ROBOTS,
+    MujocoPlant,
+    build_model,
+    straight_line_inertia,
+)
 
 TS = SimSettings().sample_time
 
@@ -217,12 +225,11 @@ def test_the_pi_wheel_servo_overshoots_and_settles_on_the_target(robot):
 def test_the_pi_wheel_servo_gains_follow_the_straight_line_inertia():
     """kp = J omega_n^2 and kd = 2 zeta omega_n J, J the inertia one wheel drives (the
     packaged velocity servos are kv = J / 0.2 s, by their design)."""
-    from kideepc_ros.core.plants.mujoco_robot import build_model, straight_line_inertia
-
     settings = SimSettings(plant="mujoco", mujoco_robot="jackal", mujoco_wheel_servo="pi",
                            mujoco_wheel_loop=[8.0, 0.7])
-    inertia = straight_line_inertia(build_model(SimSettings(plant="mujoco")))
-    packaged = build_model(SimSettings(plant="mujoco")).actuator_gainprm[0, 0]
+    velocity_servos = build_model(SimSettings(plant="mujoco"))
+    inertia = straight_line_inertia(velocity_servos)
+    packaged = velocity_servos.actuator_gainprm[0, 0]
     assert inertia == pytest.approx(0.2 * packaged, rel=2e-3)
     model = build_model(settings)
     assert model.actuator_gainprm[0, 0] == pytest.approx(inertia * 64.0)
@@ -234,10 +241,6 @@ def test_kideepc_learns_the_pi_servo_robot_that_the_identified_model_misses():
     """Behind PI wheel servos the speed answers as a second-order loop; the identified
     NMPC's ARX(1, 1, d) model (a first-order lag) cannot hold it, KiDeePC learns it from
     the same collection (docs/plants.md, Wheel servos)."""
-    from kideepc_ros.core.experiment import run_closed_loop
-    from kideepc_ros.core.metrics import summarize
-    from kideepc_ros.core.params import load_controller_settings
-
     robot = SimSettings(plant="mujoco", mujoco_robot="jackal", mujoco_wheel_servo="pi")
     learnt = summarize(run_closed_loop(load_controller_settings(), robot, 400))
     identified = summarize(run_closed_loop(load_controller_settings(
